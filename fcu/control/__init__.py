@@ -1,0 +1,28 @@
+"""The paper's controller as pure functions: no I/O, no clocks, no globals.
+
+Layout: path.py (r_d and derivatives), profiles.py (v_s, psi_d), kinematics.py (R e3, H, H^-1),
+outer_loop.py (3.3, 3.5, 3.6, 3.10, 3.11, 4.11), filters.py (3.15), inner_loop.py (3.14, 3.17,
+3.20), controller.py (one fixed-rate step and the continuous-time right-hand side).
+"""
+
+from fcu.control.controller import (
+    ControllerConfig,
+    ControllerState,
+    Evaluation,
+    Gains,
+    Measurement,
+    advance,
+    evaluate,
+    initial_state,
+    state_derivatives,
+    step,
+)
+from fcu.control.outer_loop import Limits
+from fcu.control.path import Axis, Path, Term
+from fcu.control.profiles import SpeedProfile, YawReference
+
+__all__ = [
+    "Axis", "ControllerConfig", "ControllerState", "Evaluation", "Gains", "Limits",
+    "Measurement", "Path", "SpeedProfile", "Term", "YawReference", "advance", "evaluate",
+    "initial_state", "state_derivatives", "step",
+]

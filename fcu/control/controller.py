@@ -1,0 +1,192 @@
+"""The cascaded controller as one fixed-rate step, plus its continuous-time right-hand side.
+
+``evaluate`` computes, from the measured state and the controller state at time t, everything
+the paper's laws define at that instant: thrust u and torque tau (held by the firmware until
+the next step), the logged signals, and the inputs that drive the controller's own states.
+``step`` then advances every controller state (k_hat, rho, w_s and the four filter vectors) by
+dt; ``state_derivatives`` gives the same dynamics in continuous time for the reference
+integration (groundstation.reference), so the discrete and continuous loops share one
+implementation of every law.
+
+Discretization (``step``): each controller state equation is linear in its own state once the
+sampled signals are held over the step (zero-order hold), so it is advanced exactly:
+  - filters (3.15): exact solution of the double lag (fcu.control.filters.filter_step);
+  - k_hat (3.11): exponential approach to the held drive v~' u R e3, then projection;
+  - w_s (4.11) and rho (rho' = v_s - w_s): exact solution with grad and v_s held.
+This is unconditionally stable for any kappa dt (the filters are the stiffest part), costs one
+exp per equation, and is exact when the inputs really are constant. The closed loop is first
+order in dt against the continuous reference anyway, because u and tau are held between samples;
+tests/test_convergence.py measures that order.
+
+Frames: world ENU, body FLU, SI units, radians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from fcu.control.filters import filter_derivatives, filter_output_rate, filter_step
+from fcu.control.inner_loop import attitude_error, torque, virtual_rate
+from fcu.control.kinematics import thrust_axis
+from fcu.control.outer_loop import (
+    SAT_KHAT,
+    SAT_THETA,
+    Limits,
+    attitude_planner,
+    k_hat_rate_projected,
+    k_hat_step,
+    outer_terms,
+    path_step,
+    w_s_rate,
+)
+from fcu.control.path import Path, Vec3, path_eval
+from fcu.control.profiles import SpeedProfile, YawReference, speed_eval, yaw_eval
+
+ZERO3: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Gains:
+    """Design constants of Sections 3-4 (paper Section 5 values as defaults)."""
+
+    c1: float = 0.25
+    c2: float = 0.8
+    c3: float = 0.6
+    c4: float = 0.4
+    d1: float = 5.0
+    lam: float = 0.5
+    gamma: float = 0.4
+    p: float = 0.05
+    kappa2: float = 20.0
+    kappa3: float = 20.0
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerConfig:
+    """Everything the controller needs: gains, guards, the task and its model of the vehicle.
+
+    J [kg m^2] (diagonal) and g [m/s^2] are the controller's model; the mass is not: it is
+    estimated as 1/k_hat.
+    """
+
+    path: Path
+    speed: SpeedProfile
+    yaw: YawReference
+    gains: Gains = field(default_factory=Gains)
+    limits: Limits = field(default_factory=Limits)
+    J: Vec3 = (0.005, 0.005, 0.005)
+    g: float = 9.8
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerState:
+    """The controller's dynamic states: k_hat [1/kg], rho [-], w_s [1/s] and the filters."""
+
+    k_hat: float
+    rho: float = 0.0
+    w_s: float = 0.0
+    zeta21: Vec3 = ZERO3
+    zeta22: Vec3 = ZERO3
+    zeta31: Vec3 = ZERO3
+    zeta32: Vec3 = ZERO3
+
+
+@dataclass(frozen=True, slots=True)
+class Measurement:
+    """Full-state feedback: r [m], v [m/s] in ENU; eta [rad] ZYX Euler; omega [rad/s] FLU."""
+
+    r: Vec3
+    v: Vec3
+    eta: Vec3
+    omega: Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class Evaluation:
+    """The controller's outputs and internal signals at one instant."""
+
+    u: float  # thrust [N]
+    tau: Vec3  # body torque [N m], FLU
+    r_d: Vec3  # r_d(rho) [m], ENU
+    phi_d: float  # planner output (3.3) [rad]
+    theta_d: float  # planner output (3.3) [rad]
+    psi_d: float  # yaw reference [rad]
+    v_s: float  # speed assignment v_s(rho, t) [1/s]
+    rho_dot: float  # v_s - w_s [1/s]
+    k_drive: float  # v~' u R e3, drives k_hat in (3.11)
+    grad: float  # gradient term of (4.11)
+    alpha2: Vec3  # (phi_d, theta_d, psi_d), input of filter 2
+    alpha3: Vec3  # virtual body rate (3.17), input of filter 3
+    r_err: Vec3  # r~ (3.5)
+    eta_err: Vec3  # eta - alpha_2d (3.14)
+    sat: int  # saturation flags (fcu.control.outer_loop.SAT_*)
+
+
+def initial_state(k_hat0: float, rho0: float = 0.0) -> ControllerState:
+    """The paper's initial controller state: given k_hat and rho, w_s = 0 and all zeta = 0."""
+    return ControllerState(k_hat=k_hat0, rho=rho0)
+
+
+def evaluate(cfg: ControllerConfig, st: ControllerState, m: Measurement, t: float) -> Evaluation:
+    """Evaluate every law at time t [s] (the maneuver started at t = 0)."""
+    G = cfg.gains
+    lim = cfg.limits
+    rd, rd1, rd2 = path_eval(cfg.path, st.rho)
+    vs, vs_rho, vs_t = speed_eval(cfg.speed, rd1, rd2, t)
+    psi_d, _, _ = yaw_eval(cfg.yaw, t)
+    ot = outer_terms(m.r, m.v, rd, rd1, rd2, vs, vs_rho, vs_t, G.c1, G.c2)
+    phi, theta, psi = m.eta
+    u, phi_d, theta_d, sat = attitude_planner(ot.mu_d, psi, st.k_hat, cfg.g, lim)
+    # (3.11) drive: v~' u R(eta) e3 with the measured attitude
+    b3 = thrust_axis(phi, theta, psi)
+    vw = ot.v_err
+    k_drive = u * (vw[0] * b3[0] + vw[1] * b3[1] + vw[2] * b3[2])
+    # Assumption 3 guard: H(eta) is evaluated at |theta| <= theta_max
+    th = theta
+    if th > lim.theta_max:
+        th, sat = lim.theta_max, sat | SAT_THETA
+    elif th < -lim.theta_max:
+        th, sat = -lim.theta_max, sat | SAT_THETA
+    # (3.14)-(3.17): attitude error against the filtered reference, virtual rate alpha_3
+    eta_err = attitude_error(m.eta, st.zeta21)
+    a2d_dot = filter_output_rate(G.kappa2, st.zeta21, st.zeta22)
+    alpha3 = virtual_rate(phi, th, eta_err, a2d_dot, G.c3)
+    # (3.20): torque from the filtered rate reference alpha_3d = zeta_31 and its rate
+    a3d_dot = filter_output_rate(G.kappa3, st.zeta31, st.zeta32)
+    tau = torque(phi, th, m.omega, eta_err, st.zeta31, a3d_dot, cfg.J, G.c4)
+    if st.k_hat <= lim.k_hat_min or st.k_hat >= lim.k_hat_max:
+        sat |= SAT_KHAT
+    return Evaluation(
+        u=u, tau=tau, r_d=rd, phi_d=phi_d, theta_d=theta_d, psi_d=psi_d, v_s=vs,
+        rho_dot=vs - st.w_s, k_drive=k_drive, grad=ot.grad, alpha2=(phi_d, theta_d, psi_d),
+        alpha3=alpha3, r_err=ot.r_err, eta_err=eta_err, sat=sat,
+    )
+
+
+def advance(cfg: ControllerConfig, st: ControllerState, ev: Evaluation, dt: float) -> ControllerState:
+    """Advance every controller state by dt [s] with the signals of ``ev`` held (see module doc)."""
+    G = cfg.gains
+    k_hat, _ = k_hat_step(G.p, ev.k_drive, st.k_hat, dt, cfg.limits)
+    w_s, rho = path_step(G.lam, G.gamma, G.d1, ev.grad, st.w_s, ev.v_s, st.rho, dt)
+    z21, z22 = filter_step(G.kappa2, st.zeta21, st.zeta22, ev.alpha2, dt)
+    z31, z32 = filter_step(G.kappa3, st.zeta31, st.zeta32, ev.alpha3, dt)
+    return ControllerState(k_hat, rho, w_s, z21, z22, z31, z32)
+
+
+def step(cfg: ControllerConfig, st: ControllerState, m: Measurement, t: float,
+         dt: float) -> tuple[ControllerState, Evaluation]:
+    """One fixed-rate firmware step: evaluate at t, then advance the states to t + dt."""
+    ev = evaluate(cfg, st, m, t)
+    return advance(cfg, st, ev, dt), ev
+
+
+def state_derivatives(cfg: ControllerConfig, st: ControllerState,
+                      ev: Evaluation) -> tuple[float, float, float, Vec3, Vec3, Vec3, Vec3]:
+    """Continuous-time d/dt of (k_hat, rho, w_s, zeta21, zeta22, zeta31, zeta32)."""
+    G = cfg.gains
+    dk = k_hat_rate_projected(G.p, ev.k_drive, st.k_hat, cfg.limits)  # (3.11)
+    dw = w_s_rate(G.lam, G.gamma, G.d1, ev.grad, st.w_s)  # (4.11)
+    drho = ev.v_s - st.w_s  # (3.5)
+    d21, d22 = filter_derivatives(G.kappa2, st.zeta21, st.zeta22, ev.alpha2)  # (3.15)
+    d31, d32 = filter_derivatives(G.kappa3, st.zeta31, st.zeta32, ev.alpha3)  # (3.15)
+    return dk, drho, dw, d21, d22, d31, d32

@@ -1,0 +1,49 @@
+"""The double dynamic filter (3.15), per component of a 3-vector.
+
+    zeta_1' = kappa (zeta_2 - zeta_1)
+    zeta_2' = kappa (alpha - zeta_2)
+    alpha_d = zeta_1,   alpha_d' = kappa (zeta_2 - zeta_1)   (read off the state, never differentiated)
+
+Two cascaded first-order lags with the same time constant 1/kappa: unit DC gain, and a ramp
+input alpha = a t is followed with a steady lag of 2/kappa seconds.
+
+Discretization: exact for an input held constant over the step (zero-order hold). With
+e_i = zeta_i - alpha, e_2(h) = e_2 E and e_1(h) = (e_1 + kappa h e_2) E, E = exp(-kappa h).
+This is stable for every kappa h (forward Euler would need kappa h < 2) and exact for the held
+input, so the filter never limits the firmware's rate choice.
+"""
+
+from __future__ import annotations
+
+import math
+
+from fcu.control.path import Vec3
+
+
+def filter_output_rate(kappa: float, zeta1: Vec3, zeta2: Vec3) -> Vec3:
+    """alpha_d' = kappa (zeta_2 - zeta_1), the derivative the control law uses (3.15)."""
+    return (kappa * (zeta2[0] - zeta1[0]), kappa * (zeta2[1] - zeta1[1]),
+            kappa * (zeta2[2] - zeta1[2]))
+
+
+def filter_derivatives(kappa: float, zeta1: Vec3, zeta2: Vec3, alpha: Vec3) -> tuple[Vec3, Vec3]:
+    """(zeta_1', zeta_2') of (3.15) in continuous time."""
+    d1 = filter_output_rate(kappa, zeta1, zeta2)
+    d2 = (kappa * (alpha[0] - zeta2[0]), kappa * (alpha[1] - zeta2[1]),
+          kappa * (alpha[2] - zeta2[2]))
+    return d1, d2
+
+
+def filter_step(kappa: float, zeta1: Vec3, zeta2: Vec3, alpha: Vec3, h: float) -> tuple[Vec3, Vec3]:
+    """Advance (3.15) by h seconds, exactly for alpha held constant over the step."""
+    E = math.exp(-kappa * h)
+    kh = kappa * h
+    z1 = []
+    z2 = []
+    for i in range(3):
+        a = alpha[i]
+        e2 = zeta2[i] - a
+        e1 = zeta1[i] - a
+        z1.append(a + (e1 + kh * e2) * E)
+        z2.append(a + e2 * E)
+    return (z1[0], z1[1], z1[2]), (z2[0], z2[1], z2[2])

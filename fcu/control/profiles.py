@@ -1,0 +1,68 @@
+"""The speed assignment v_s(rho, t) and the yaw reference psi_d(t), with their derivatives.
+
+Speed assignment (the dynamic task of the maneuvering problem, Section 2):
+
+    s(t) = bias + amp * sin(omega * t + phase)
+    mode "rate":  v_s(rho, t) = s(t)                  [1/s, a rate of rho]
+    mode "speed": v_s(rho, t) = s(t) / |r_d^rho(rho)|  [s in m/s along the path; the paper's choice]
+
+Yaw reference (Assumption 2): psi_d(t) = bias + amp * cos(omega * t + phase)  [rad].
+The paper's Section 5 uses the speed mode with amp = 0.2, omega = 0.05, and the yaw reference
+amp = 0.1, omega = 0.1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from fcu.control.path import Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class SpeedProfile:
+    """v_s(rho, t) = s(t) [/ |r_d^rho|], s(t) = bias + amp sin(omega t + phase)."""
+
+    mode: str = "speed"
+    amp: float = 0.0
+    omega: float = 0.0
+    phase: float = 0.0
+    bias: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("rate", "speed"):
+            raise ValueError(f"speed mode must be 'rate' or 'speed', got {self.mode!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class YawReference:
+    """psi_d(t) = bias + amp cos(omega t + phase), radians."""
+
+    amp: float = 0.0
+    omega: float = 0.0
+    phase: float = 0.0
+    bias: float = 0.0
+
+
+def speed_eval(sp: SpeedProfile, rd1: Vec3, rd2: Vec3, t: float) -> tuple[float, float, float]:
+    """Return (v_s, v_s^rho, v_s^t) at time t [s], given r_d^rho and r_d^rho rho at the same rho.
+
+    In speed mode, v_s^rho = -s (r_d^rho . r_d^rho rho) / |r_d^rho|^3. The caller guarantees
+    |r_d^rho| > 0 (the scenario and upload checks refuse paths where it vanishes).
+    """
+    arg = sp.omega * t + sp.phase
+    s = sp.bias + sp.amp * math.sin(arg)
+    s_t = sp.amp * sp.omega * math.cos(arg)
+    if sp.mode == "rate":
+        return s, 0.0, s_t
+    n2 = rd1[0] * rd1[0] + rd1[1] * rd1[1] + rd1[2] * rd1[2]
+    inv_n = 1.0 / math.sqrt(n2)
+    dot12 = rd1[0] * rd2[0] + rd1[1] * rd2[1] + rd1[2] * rd2[2]
+    return s * inv_n, -s * dot12 * inv_n * inv_n * inv_n, s_t * inv_n
+
+
+def yaw_eval(yr: YawReference, t: float) -> tuple[float, float, float]:
+    """Return (psi_d, dpsi_d/dt, d2psi_d/dt2) at time t [s], radians."""
+    arg = yr.omega * t + yr.phase
+    c, s = math.cos(arg), math.sin(arg)
+    return (yr.bias + yr.amp * c, -yr.amp * yr.omega * s, -yr.amp * yr.omega * yr.omega * c)

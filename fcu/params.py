@@ -1,0 +1,277 @@
+"""The parameter table: every gain, limit, path term, speed-profile and yaw-reference value.
+
+This is the one table that the firmware, the scenario loader, the docs and the ground station
+read. Each row has a MAVLink name (at most 16 characters), a unit, a default, an allowed range,
+a scenario key (where the value sits in a scenario TOML file) and a meaning.
+
+The path r_d(rho) is stored as, per axis X/Y/Z, a constant ``PTH_<A>_C0`` plus up to
+``MAX_TERMS`` terms ``a * f(b * rho + c)``: ``PTH_<A><i>_F`` (function code, see
+``FUNCTION_CODES``), ``PTH_<A><i>_A``, ``PTH_<A><i>_B``, ``PTH_<A><i>_C``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+MAX_TERMS = 4
+AXES = ("x", "y", "z")
+
+#: Path term function codes as stored in the integer parameters ``PTH_<A><i>_F``.
+FUNCTION_CODES: dict[str, int] = {"off": 0, "lin": 1, "sin": 2, "cos": 3, "atan": 4, "tanh": 5}
+FUNCTION_NAMES: dict[int, str] = {v: k for k, v in FUNCTION_CODES.items()}
+
+#: Speed assignment modes as stored in ``SPD_MODE``.
+SPEED_MODES: dict[str, int] = {"rate": 0, "speed": 1}
+SPEED_MODE_NAMES: dict[int, str] = {v: k for k, v in SPEED_MODES.items()}
+
+
+@dataclass(frozen=True, slots=True)
+class ParamDef:
+    """One row of the parameter table.
+
+    ``kind`` is ``"f"`` (float, sent as MAV_PARAM_TYPE_REAL32) or ``"i"`` (integer, sent as
+    MAV_PARAM_TYPE_INT32). ``lo`` and ``hi`` bound the accepted value (inclusive).
+    ``key`` is the dotted location in a scenario file, e.g. ``controller.c1``.
+    """
+
+    name: str
+    unit: str
+    default: float
+    lo: float
+    hi: float
+    key: str
+    meaning: str
+    kind: str = "f"
+
+    def check(self, value: float) -> str | None:
+        """Return a reason string if ``value`` is not acceptable for this parameter, else None."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"{self.name} must be a number, got {type(value).__name__}"
+        if not math.isfinite(value):
+            return f"{self.name} must be finite, got {value!r}"
+        if self.kind == "i" and float(value) != int(value):
+            return f"{self.name} must be an integer, got {value!r}"
+        if not (self.lo <= value <= self.hi):
+            return f"{self.name}={value!r} is outside [{_fmt(self.lo)}, {_fmt(self.hi)}]"
+        return None
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+def _core_rows() -> list[ParamDef]:
+    P = ParamDef
+    deg = math.pi / 180.0
+    return [
+        # Outer loop (3.6), (3.10)
+        P("MAN_C1", "1/s", 0.25, 1e-3, 50.0, "controller.c1",
+          "position error gain c1 of the virtual velocity (3.6)"),
+        P("MAN_C2", "1/s", 0.8, 1e-3, 50.0, "controller.c2",
+          "velocity error gain c2 of the virtual control mu_d (3.10)"),
+        # Inner loop (3.17), (3.20)
+        P("MAN_C3", "1/s", 0.6, 1e-3, 100.0, "controller.c3",
+          "Euler angle error gain c3 of the virtual rate alpha_3 (3.17)"),
+        P("MAN_C4", "1/s", 0.4, 1e-3, 100.0, "controller.c4",
+          "body rate error gain c4 of the torque law (3.20)"),
+        # Filter-gradient update (4.11)
+        P("MAN_D1", "-", 5.0, 1e-3, 1e6, "controller.d1",
+          "damping constant d1 of the filter-gradient update (4.11)"),
+        P("MAN_LAMBDA", "1/s", 0.5, 1e-4, 100.0, "controller.lambda",
+          "filter gain lambda of the path-speed update (4.11)"),
+        P("MAN_GAMMA", "-", 0.4, 1e-4, 100.0, "controller.gamma",
+          "gradient gain gamma of the path-speed update (4.11)"),
+        # Adaptive law (3.11)
+        P("MAN_P", "-", 0.05, 0.0, 100.0, "controller.p",
+          "adaptive gain p of the mass-inverse estimate k_hat (3.11)"),
+        P("MAN_KHAT0", "1/kg", 0.8, 1e-3, 100.0, "controller.k_hat0",
+          "initial estimate of k = 1/m at maneuver start"),
+        # Double dynamic filters (3.15)
+        P("MAN_KAPPA2", "1/s", 20.0, 1e-2, 1e4, "controller.kappa2",
+          "time constant kappa_2 of the attitude reference filter (3.15)"),
+        P("MAN_KAPPA3", "1/s", 20.0, 1e-2, 1e4, "controller.kappa3",
+          "time constant kappa_3 of the body rate reference filter (3.15)"),
+        # The firmware's model of the vehicle (the mass is never known: it is adapted)
+        P("MAN_G", "m/s^2", 9.8, 0.1, 100.0, "controller.g",
+          "gravitational acceleration assumed by the controller (3.2)"),
+        P("MAN_JXX", "kg m^2", 0.005, 1e-6, 100.0, "controller.J.0",
+          "roll moment of inertia Jxx used by the torque law (3.20)"),
+        P("MAN_JYY", "kg m^2", 0.005, 1e-6, 100.0, "controller.J.1",
+          "pitch moment of inertia Jyy used by the torque law (3.20)"),
+        P("MAN_JZZ", "kg m^2", 0.005, 1e-6, 100.0, "controller.J.2",
+          "yaw moment of inertia Jzz used by the torque law (3.20)"),
+        P("MAN_RHO0", "-", 0.0, -1e6, 1e6, "controller.rho0",
+          "path variable rho at maneuver start"),
+        # Guards the paper's run never touches
+        P("LIM_KHAT_MIN", "1/kg", 0.02, 1e-4, 100.0, "limits.k_hat_min",
+          "lower bound of k_hat (projection); u divides by k_hat"),
+        P("LIM_KHAT_MAX", "1/kg", 20.0, 1e-4, 1e4, "limits.k_hat_max",
+          "upper bound of k_hat (projection)"),
+        P("LIM_THR_MIN", "N", 0.0, 0.0, 1e4, "limits.thrust_min",
+          "minimum collective thrust u"),
+        P("LIM_THR_MAX", "N", 60.0, 0.0, 1e4, "limits.thrust_max",
+          "maximum collective thrust u"),
+        P("LIM_TILT", "rad", 60.0 * deg, 1.0 * deg, 89.0 * deg, "limits.tilt_max",
+          "maximum tilt of the desired thrust direction from vertical"),
+        P("LIM_THETA", "rad", 80.0 * deg, 1.0 * deg, 89.5 * deg, "limits.theta_max",
+          "pitch at which H(eta) is evaluated at most (|theta| < pi/2, Assumption 3)"),
+        P("LIM_FZ_MIN", "m/s^2", 0.5, 1e-3, 100.0, "limits.fz_min",
+          "minimum of mu_dz + g: the desired thrust must point up (3.3)"),
+        P("PTH_MIN_DRHO", "m", 1e-3, 1e-9, 1e3, "path.min_drho",
+          "smallest |r_d^rho| accepted where v_s divides by it (speed mode)"),
+        P("PTH_CHK_SPAN", "-", 200.0, 0.0, 1e6, "path.check_span",
+          "half-width in rho around rho0 over which the path is checked"),
+        # Speed assignment v_s(rho, t) = (bias + amp * sin(omega t + phase)) [/|r_d^rho|]
+        P("SPD_MODE", "enum", 1, 0, 1, "speed.mode",
+          "0: v_s is a rate of rho (1/s); 1: a speed along the path (m/s) divided by |r_d^rho|",
+          "i"),
+        P("SPD_AMP", "m/s|1/s", 0.2, -1e3, 1e3, "speed.amp",
+          "amplitude of the speed profile bias + amp sin(omega t + phase)"),
+        P("SPD_OMEGA", "rad/s", 0.05, -1e3, 1e3, "speed.omega",
+          "angular frequency of the speed profile"),
+        P("SPD_PHASE", "rad", 0.0, -1e3, 1e3, "speed.phase",
+          "phase of the speed profile"),
+        P("SPD_BIAS", "m/s|1/s", 0.0, -1e3, 1e3, "speed.bias",
+          "constant part of the speed profile"),
+        # Yaw reference psi_d(t) = bias + amp * cos(omega t + phase)
+        P("YAW_AMP", "rad", 0.1, -10.0, 10.0, "yaw.amp",
+          "amplitude of the yaw reference bias + amp cos(omega t + phase)"),
+        P("YAW_OMEGA", "rad/s", 0.1, -1e3, 1e3, "yaw.omega",
+          "angular frequency of the yaw reference"),
+        P("YAW_PHASE", "rad", 0.0, -1e3, 1e3, "yaw.phase", "phase of the yaw reference"),
+        P("YAW_BIAS", "rad", 0.0, -10.0, 10.0, "yaw.bias", "constant part of the yaw reference"),
+    ]
+
+
+# Default path: the paper's r_d(rho) = [cos(0.1 rho), 2 sin(0.1 rho), 1 + 2 atan(0.2 rho)].
+_PAPER_PATH: dict[str, tuple[float, list[tuple[str, float, float, float]]]] = {
+    "x": (0.0, [("cos", 1.0, 0.1, 0.0)]),
+    "y": (0.0, [("sin", 2.0, 0.1, 0.0)]),
+    "z": (1.0, [("atan", 2.0, 0.2, 0.0)]),
+}
+
+
+def _path_rows() -> list[ParamDef]:
+    rows: list[ParamDef] = []
+    for axis in AXES:
+        A = axis.upper()
+        const, terms = _PAPER_PATH[axis]
+        rows.append(ParamDef(f"PTH_{A}_C0", "m", const, -1e6, 1e6, f"path.{axis}.const",
+                             f"constant part of {axis}_d(rho)"))
+        for i in range(MAX_TERMS):
+            f, a, b, c = terms[i] if i < len(terms) else ("off", 0.0, 0.0, 0.0)
+            n = i + 1
+            where = f"term {n} of {axis}_d(rho): a f(b rho + c)"
+            rows += [
+                ParamDef(f"PTH_{A}{n}_F", "enum", FUNCTION_CODES[f], 0, max(FUNCTION_NAMES),
+                         f"path.{axis}.terms.{i}.f",
+                         f"{where}, f: 0 off, 1 lin, 2 sin, 3 cos, 4 atan, 5 tanh", "i"),
+                ParamDef(f"PTH_{A}{n}_A", "m", a, -1e6, 1e6, f"path.{axis}.terms.{i}.a",
+                         f"{where}, amplitude a"),
+                ParamDef(f"PTH_{A}{n}_B", "-", b, -1e6, 1e6, f"path.{axis}.terms.{i}.b",
+                         f"{where}, rate b"),
+                ParamDef(f"PTH_{A}{n}_C", "rad|-", c, -1e6, 1e6, f"path.{axis}.terms.{i}.c",
+                         f"{where}, offset c"),
+            ]
+    return rows
+
+
+#: The table, in a fixed order (this order is the MAVLink param_index).
+PARAMS: tuple[ParamDef, ...] = tuple(_core_rows() + _path_rows())
+BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAMS}
+BY_KEY: dict[str, ParamDef] = {p.key: p for p in PARAMS}
+
+assert all(len(p.name) <= 16 for p in PARAMS), "MAVLink parameter names are at most 16 chars"
+assert len(BY_NAME) == len(PARAMS) and len(BY_KEY) == len(PARAMS)
+
+
+def defaults() -> dict[str, float]:
+    """Return ``{name: default}`` for every parameter."""
+    return {p.name: p.default for p in PARAMS}
+
+
+def validate(values: dict[str, float]) -> list[str]:
+    """Check a full or partial ``{name: value}`` mapping; return one reason per bad entry."""
+    errors = []
+    for name, value in values.items():
+        p = BY_NAME.get(name)
+        if p is None:
+            errors.append(f"unknown parameter {name!r}")
+            continue
+        reason = p.check(value)
+        if reason:
+            errors.append(reason)
+    lo, hi = values.get("LIM_KHAT_MIN"), values.get("LIM_KHAT_MAX")
+    if lo is not None and hi is not None and lo >= hi:
+        errors.append(f"LIM_KHAT_MIN={lo!r} must be below LIM_KHAT_MAX={hi!r}")
+    lo, hi = values.get("LIM_THR_MIN"), values.get("LIM_THR_MAX")
+    if lo is not None and hi is not None and lo >= hi:
+        errors.append(f"LIM_THR_MIN={lo!r} must be below LIM_THR_MAX={hi!r}")
+    return errors
+
+
+def markdown_table() -> str:
+    """Render the table as Markdown (docs/parameters.md is generated from this)."""
+    lines = [
+        "| name | unit | default | range | scenario key | meaning |",
+        "|---|---|---|---|---|---|",
+    ]
+    for p in PARAMS:
+        lines.append(
+            f"| `{p.name}` | {p.unit} | {_fmt(p.default)} | [{_fmt(p.lo)}, {_fmt(p.hi)}] "
+            f"| `{p.key}` | {p.meaning} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def controller_config(values: dict[str, float]):
+    """Build a ControllerConfig from ``{name: value}``; missing names take their defaults."""
+    from fcu.control import ControllerConfig, Gains, Limits, SpeedProfile, YawReference
+    from fcu.control.path import Axis, Path, Term
+
+    v = defaults()
+    v.update(values)
+    axes = []
+    for axis in AXES:
+        A = axis.upper()
+        terms = []
+        for n in range(1, MAX_TERMS + 1):
+            code = int(v[f"PTH_{A}{n}_F"])
+            if code == 0:
+                continue
+            terms.append(Term(FUNCTION_NAMES[code], float(v[f"PTH_{A}{n}_A"]),
+                              float(v[f"PTH_{A}{n}_B"]), float(v[f"PTH_{A}{n}_C"])))
+        axes.append(Axis(float(v[f"PTH_{A}_C0"]), tuple(terms)))
+    return ControllerConfig(
+        path=Path(*axes),
+        speed=SpeedProfile(SPEED_MODE_NAMES[int(v["SPD_MODE"])], v["SPD_AMP"], v["SPD_OMEGA"],
+                           v["SPD_PHASE"], v["SPD_BIAS"]),
+        yaw=YawReference(v["YAW_AMP"], v["YAW_OMEGA"], v["YAW_PHASE"], v["YAW_BIAS"]),
+        gains=Gains(c1=v["MAN_C1"], c2=v["MAN_C2"], c3=v["MAN_C3"], c4=v["MAN_C4"],
+                    d1=v["MAN_D1"], lam=v["MAN_LAMBDA"], gamma=v["MAN_GAMMA"], p=v["MAN_P"],
+                    kappa2=v["MAN_KAPPA2"], kappa3=v["MAN_KAPPA3"]),
+        limits=Limits(k_hat_min=v["LIM_KHAT_MIN"], k_hat_max=v["LIM_KHAT_MAX"],
+                      thrust_min=v["LIM_THR_MIN"], thrust_max=v["LIM_THR_MAX"],
+                      tilt_max=v["LIM_TILT"], theta_max=v["LIM_THETA"], fz_min=v["LIM_FZ_MIN"]),
+        J=(v["MAN_JXX"], v["MAN_JYY"], v["MAN_JZZ"]),
+        g=v["MAN_G"],
+    )
+
+
+def path_problem(values: dict[str, float]) -> str | None:
+    """Assumption 1 check: a reason if |r_d^rho| can fall below PTH_MIN_DRHO where v_s divides
+    by it (speed mode), over rho in [rho0 - PTH_CHK_SPAN, rho0 + PTH_CHK_SPAN]; else None."""
+    from fcu.control.path import min_tangent_norm
+
+    v = defaults()
+    v.update(values)
+    if SPEED_MODE_NAMES[int(v["SPD_MODE"])] != "speed":
+        return None
+    cfg = controller_config(v)
+    rho0, span = v["MAN_RHO0"], v["PTH_CHK_SPAN"]
+    bound, where = min_tangent_norm(cfg.path, rho0 - span, rho0 + span)
+    if bound < v["PTH_MIN_DRHO"]:
+        return (f"|r_d^rho| may fall to {max(bound, 0.0):.3g} (near rho={where:.4g}), below "
+                f"PTH_MIN_DRHO={v['PTH_MIN_DRHO']:g}, but the speed mode divides v_s by it")
+    return None

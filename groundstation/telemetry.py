@@ -1,0 +1,107 @@
+"""The telemetry table: one row per control step, the columns every output of this project uses.
+
+Columns (SI units, radians, the paper's world frame ENU with z up):
+t, x, y, z          time since the maneuver started [s], position [m]
+x_d, y_d, z_d       r_d(rho) [m]
+phi, theta, psi     measured ZYX Euler angles [rad]
+phi_d, theta_d      the attitude planner's outputs (3.3) [rad]
+psi_d               the yaw reference [rad]
+rho, rho_dot, v_s   path variable, its rate v_s - w_s, and the speed assignment [1/s]
+m_hat               1 / k_hat [kg]
+u, tau_x..tau_z     thrust [N] and body torque (FLU) [N m] applied from t on
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import tempfile
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+COLUMNS: tuple[str, ...] = (
+    "t", "x", "y", "z", "x_d", "y_d", "z_d", "phi", "theta", "psi", "phi_d", "theta_d", "psi_d",
+    "rho", "rho_dot", "v_s", "m_hat", "u", "tau_x", "tau_y", "tau_z",
+)
+IDX = {c: i for i, c in enumerate(COLUMNS)}
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder, fsync and rename, so
+    the file is either the old one or complete."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def csv_bytes(rows: Iterable[Sequence[float]]) -> bytes:
+    """Render rows as CSV text; floats in repr form (shortest round-trip, deterministic)."""
+    buf = io.StringIO()
+    buf.write(",".join(COLUMNS) + "\n")
+    for row in rows:
+        buf.write(",".join(map(repr, row)) + "\n")
+    return buf.getvalue().encode("ascii")
+
+
+def write_csv(path: Path, rows: Iterable[Sequence[float]]) -> None:
+    """Write the telemetry table atomically."""
+    atomic_write_bytes(Path(path), csv_bytes(rows))
+
+
+def read_csv(path: Path) -> dict[str, list[float]]:
+    """Read a telemetry CSV into ``{column: values}``; raises ValueError on a wrong header."""
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader, None)
+        if header is None or tuple(header) != COLUMNS:
+            raise ValueError(f"{path}: header is not the telemetry header {','.join(COLUMNS)}")
+        cols: list[list[float]] = [[] for _ in COLUMNS]
+        for lineno, rec in enumerate(reader, start=2):
+            if len(rec) != len(COLUMNS):
+                raise ValueError(f"{path}:{lineno}: expected {len(COLUMNS)} fields")
+            for c, x in zip(cols, rec):
+                c.append(float(x))
+    return dict(zip(COLUMNS, cols))
+
+
+def summary(cols: dict[str, list[float]], true_mass: float | None, transient: float) -> dict:
+    """Headline numbers over t >= transient: final m_hat, position and attitude errors,
+    |rho_dot - v_s|. Position error is |r - r_d(rho)|; attitude error |eta - eta_d|."""
+    t = cols["t"]
+    idx = [i for i, ti in enumerate(t) if ti >= transient] or [len(t) - 1]
+    r2 = [(cols["x"][i] - cols["x_d"][i]) ** 2 + (cols["y"][i] - cols["y_d"][i]) ** 2
+          + (cols["z"][i] - cols["z_d"][i]) ** 2 for i in idx]
+    e2 = [(cols["phi"][i] - cols["phi_d"][i]) ** 2 + (cols["theta"][i] - cols["theta_d"][i]) ** 2
+          + _wrap(cols["psi"][i] - cols["psi_d"][i]) ** 2 for i in idx]
+    sp = [abs(cols["rho_dot"][i] - cols["v_s"][i]) for i in idx]
+    out = {
+        "t_end": t[-1],
+        "transient": transient,
+        "m_hat_final": cols["m_hat"][-1],
+        "pos_err_rms": math.sqrt(sum(r2) / len(r2)),
+        "pos_err_max": math.sqrt(max(r2)),
+        "pos_err_sq_final": r2[-1],
+        "att_err_rms": math.sqrt(sum(e2) / len(e2)),
+        "att_err_max": math.sqrt(max(e2)),
+        "speed_err_max": max(sp),
+    }
+    if true_mass is not None:
+        out["m_true"] = true_mass
+    return out
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi

@@ -1,0 +1,71 @@
+"""The quadrotor rigid-body model (2.1), integrated at a fixed step with RK4.
+
+    r' = v,                      m v' = u R(eta) e3 - m g e3
+    eta' = H(eta) omega,         J omega' = -omega x (J omega) + tau
+
+World frame ENU (z up), body FLU, SI units, radians. The state is a flat 12-tuple
+(x, y, z, vx, vy, vz, phi, theta, psi, p, q, r) so that the same right-hand side serves the
+fixed-step integrator here and scipy's solve_ivp in the continuous reference. The inputs
+(u [N], tau [N m]) are held constant over a step (zero-order hold); a step may be split into
+``substeps`` RK4 sub-steps.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+State = tuple[float, ...]  # 12 floats, see module docstring
+
+
+@dataclass(frozen=True, slots=True)
+class PlantParams:
+    """Physical parameters: mass m [kg], gravity g [m/s^2], diagonal inertia J [kg m^2]."""
+
+    m: float = 2.0
+    g: float = 9.8
+    J: tuple[float, float, float] = (0.005, 0.005, 0.005)
+
+
+def make_state(r=(0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0), eta=(0.0, 0.0, 0.0),
+               omega=(0.0, 0.0, 0.0)) -> State:
+    """Pack position [m], velocity [m/s], Euler angles [rad], body rates [rad/s] into a state."""
+    return (*map(float, r), *map(float, v), *map(float, eta), *map(float, omega))
+
+
+def derivatives(s: State, u: float, tau: tuple[float, float, float], P: PlantParams) -> State:
+    """Right-hand side of (2.1)."""
+    _, _, _, vx, vy, vz, phi, theta, psi, p, q, r = s
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    a = u / P.m
+    # m v' = u R e3 - m g e3
+    ax = a * (cf * st * cp + sf * sp)
+    ay = a * (cf * st * sp - sf * cp)
+    az = a * (cf * ct) - P.g
+    # eta' = H(eta) omega
+    tt = st / ct
+    dphi = p + (sf * q + cf * r) * tt
+    dtheta = cf * q - sf * r
+    dpsi = (sf * q + cf * r) / ct
+    # J omega' = -omega x (J omega) + tau
+    Jx, Jy, Jz = P.J
+    dp = (tau[0] - (q * Jz * r - r * Jy * q)) / Jx
+    dq = (tau[1] - (r * Jx * p - p * Jz * r)) / Jy
+    dr = (tau[2] - (p * Jy * q - q * Jx * p)) / Jz
+    return (vx, vy, vz, ax, ay, az, dphi, dtheta, dpsi, dp, dq, dr)
+
+
+def rk4_step(s: State, u: float, tau: tuple[float, float, float], P: PlantParams, dt: float,
+             substeps: int = 1) -> State:
+    """Advance the state by dt [s] with (u, tau) held, using ``substeps`` classical RK4 steps."""
+    h = dt / substeps
+    for _ in range(substeps):
+        k1 = derivatives(s, u, tau, P)
+        k2 = derivatives(tuple(x + 0.5 * h * d for x, d in zip(s, k1)), u, tau, P)
+        k3 = derivatives(tuple(x + 0.5 * h * d for x, d in zip(s, k2)), u, tau, P)
+        k4 = derivatives(tuple(x + h * d for x, d in zip(s, k3)), u, tau, P)
+        s = tuple(x + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d)
+                  for x, a, b, c, d in zip(s, k1, k2, k3, k4))
+    return s
