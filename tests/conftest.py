@@ -12,7 +12,8 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def run_gcs(*args: str, timeout: float = 300.0, cwd: Path | None = None) -> subprocess.CompletedProcess:
+def run_gcs(*args: str, timeout: float = 300.0,
+            cwd: Path | None = None) -> subprocess.CompletedProcess:
     """Run the gcs command line as a real process (python -m groundstation.cli)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")

@@ -124,3 +124,10 @@ def test_cli_unknown_scenario_and_bad_options(tmp_path):
     bad.write_text("[vehicle\nm = 2")
     r = run_gcs("simulate", str(bad), "--out", str(out))
     assert r.returncode == 2 and "TOML" in r.stderr and not out.exists()
+
+
+def test_docs_parameter_table_is_current():
+    from tests.conftest import ROOT
+
+    text = (ROOT / "docs" / "parameters.md").read_text()
+    assert ptable.markdown_table() in text, "regenerate docs/parameters.md: gcs params --markdown"

@@ -163,7 +163,8 @@ def evaluate(cfg: ControllerConfig, st: ControllerState, m: Measurement, t: floa
     )
 
 
-def advance(cfg: ControllerConfig, st: ControllerState, ev: Evaluation, dt: float) -> ControllerState:
+def advance(cfg: ControllerConfig, st: ControllerState, ev: Evaluation,
+            dt: float) -> ControllerState:
     """Advance every controller state by dt [s] with the signals of ``ev`` held (see module doc)."""
     G = cfg.gains
     k_hat, _ = k_hat_step(G.p, ev.k_drive, st.k_hat, dt, cfg.limits)

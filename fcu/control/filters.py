@@ -2,7 +2,9 @@
 
     zeta_1' = kappa (zeta_2 - zeta_1)
     zeta_2' = kappa (alpha - zeta_2)
-    alpha_d = zeta_1,   alpha_d' = kappa (zeta_2 - zeta_1)   (read off the state, never differentiated)
+    alpha_d = zeta_1,   alpha_d' = kappa (zeta_2 - zeta_1)
+
+(the derivative is read off the state, never differentiated numerically).
 
 Two cascaded first-order lags with the same time constant 1/kappa: unit DC gain, and a ramp
 input alpha = a t is followed with a steady lag of 2/kappa seconds.
@@ -34,7 +36,8 @@ def filter_derivatives(kappa: float, zeta1: Vec3, zeta2: Vec3, alpha: Vec3) -> t
     return d1, d2
 
 
-def filter_step(kappa: float, zeta1: Vec3, zeta2: Vec3, alpha: Vec3, h: float) -> tuple[Vec3, Vec3]:
+def filter_step(kappa: float, zeta1: Vec3, zeta2: Vec3, alpha: Vec3,
+                h: float) -> tuple[Vec3, Vec3]:
     """Advance (3.15) by h seconds, exactly for alpha held constant over the step."""
     E = math.exp(-kappa * h)
     kh = kappa * h

@@ -35,7 +35,9 @@ def virtual_rate(phi: float, theta: float, eta_err: Vec3, alpha2d_dot: Vec3, c3:
 
 def torque(phi: float, theta: float, omega: Vec3, eta_err: Vec3, alpha3d: Vec3,
            alpha3d_dot: Vec3, J: Vec3, c4: float) -> Vec3:
-    """(3.20): tau = J(-c4 w~ + alpha_3d' - H(eta)^T eta~) + S(omega) J omega, w~ = omega - alpha_3d.
+    """(3.20): tau = J(-c4 w~ + alpha_3d' - H(eta)^T eta~) + S(omega) J omega.
+
+    w~ = omega - alpha_3d (3.14).
 
     J is the diagonal (Jxx, Jyy, Jzz) [kg m^2].
     """

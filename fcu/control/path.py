@@ -100,7 +100,8 @@ def second_derivative_bound(path: Path) -> float:
     return math.sqrt(total)
 
 
-def min_tangent_norm(path: Path, rho_lo: float, rho_hi: float, n: int = 20001) -> tuple[float, float]:
+def min_tangent_norm(path: Path, rho_lo: float, rho_hi: float,
+                     n: int = 20001) -> tuple[float, float]:
     """A certified lower bound of |r_d^rho| on [rho_lo, rho_hi], and where the sampled minimum is.
 
     Samples n points and subtracts the largest possible dip between samples,
