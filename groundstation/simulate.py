@@ -1,15 +1,19 @@
-"""The closed loop in one process: the firmware's control step against the plant, no network.
+"""The closed loop in one process: the firmware core against the plant, no network.
 
-This is what ``gcs simulate`` runs. Time is simulated: step k happens at t_k = k / rate; the
-controller evaluates at t_k, its (u, tau) are held while the plant advances to t_(k+1).
+This is what ``gcs simulate`` runs. It drives fcu.firmware.FirmwareCore exactly as the fcu process
+does in lockstep, frame by frame, with the plant's clock in integer microseconds: frame k has
+time_usec = k * dt_us, dt_us = round(1e6 / rate). The controller evaluates at each frame and
+its (u, tau) are held while the plant advances to the next one. The only difference from a
+lockstep SITL flight is the wire: here the firmware sees the plant's float64 state, over MAVLink
+it sees float32 fields.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
-from fcu.control import Measurement, advance, evaluate, initial_state
-from fcu.params import controller_config
+from fcu.control import Measurement
+from fcu.firmware import FirmwareCore
 from groundstation.scenario import Scenario
 from sim_bridge.plant import rk4_step
 
@@ -21,26 +25,24 @@ def run_closed_loop(sc: Scenario, duration: float, rate: float, substeps: int = 
     """Fly the scenario for ``duration`` [s] at ``rate`` [Hz]; return (telemetry rows, the OR
     of every step's saturation flags). Rows follow groundstation.telemetry.COLUMNS, one per
     step including t = duration."""
-    cfg = controller_config(sc.params)
-    st = initial_state(sc.params["MAN_KHAT0"], sc.params["MAN_RHO0"])
-    s = sc.initial
-    n = int(round(duration * rate))
-    dt = 1.0 / rate
     rows: list[Row] = []
     sat_all = 0
+    core = FirmwareCore(sc.params, rate, log_row=rows.append)
+    core.arm()
+    core.start()
+    dt_us = int(round(1e6 / rate))
+    dt = dt_us / 1e6
+    n = int(round(duration * 1e6 / dt_us))
+    s = sc.initial
     every = max(1, n // 200)
     for k in range(n + 1):
-        t = k / rate
-        ev = evaluate(cfg, st, Measurement(s[0:3], s[3:6], s[6:9], s[9:12]), t)
-        sat_all |= ev.sat
-        rd, tau = ev.r_d, ev.tau
-        rows.append((t, s[0], s[1], s[2], rd[0], rd[1], rd[2], s[6], s[7], s[8], ev.phi_d,
-                     ev.theta_d, ev.psi_d, st.rho, ev.rho_dot, ev.v_s, 1.0 / st.k_hat, ev.u,
-                     tau[0], tau[1], tau[2]))
+        u, tau = core.on_state(k * dt_us, Measurement(s[0:3], s[3:6], s[6:9], s[9:12]))
+        sat_all |= core.ev.sat
+        if not core.running:  # the failsafe stopped the maneuver (non-finite output)
+            break
         if k == n:
             break
-        st = advance(cfg, st, ev, dt)
-        s = rk4_step(s, ev.u, tau, sc.plant, dt, substeps)
+        s = rk4_step(s, u, tau, sc.plant, dt, substeps)
         if progress is not None and k % every == 0:
             progress(k, n)
     if progress is not None:

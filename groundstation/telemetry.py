@@ -21,10 +21,8 @@ import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-COLUMNS: tuple[str, ...] = (
-    "t", "x", "y", "z", "x_d", "y_d", "z_d", "phi", "theta", "psi", "phi_d", "theta_d", "psi_d",
-    "rho", "rho_dot", "v_s", "m_hat", "u", "tau_x", "tau_y", "tau_z",
-)
+from fcu.onboard_log import COLUMNS
+
 IDX = {c: i for i, c in enumerate(COLUMNS)}
 
 

@@ -149,3 +149,13 @@ def test_euler_rate_integration_matches_rotation_ode():
         assert abs(eta_T[1]) < math.pi / 2 - 0.05
         want = np.array(rotation(*eta0)) @ expm(T * skew(w))
         np.testing.assert_allclose(np.array(rotation(*eta_T)), want, atol=1e-9)
+
+
+@SETTINGS
+@given(phi=angles, theta=pitches)
+def test_frobenius_norms_used_in_proof(phi, theta):
+    """Section 4: |H| = sqrt(1 + 2 sec^2 theta), |H^-1| = sqrt(3)."""
+    assert math.isclose(np.linalg.norm(np.array(H(phi, theta))),
+                        math.sqrt(1.0 + 2.0 / math.cos(theta) ** 2), rel_tol=1e-12)
+    assert math.isclose(np.linalg.norm(np.array(H_inv(phi, theta))), math.sqrt(3.0),
+                        rel_tol=1e-14)

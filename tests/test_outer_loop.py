@@ -143,6 +143,15 @@ def test_appendix_a_h_bounds_used_in_3_12(phi_d, theta_d, pt, tt):
     h1, h2, h3, h4, h5 = h_functions(phi_d, theta_d, pt, tt)
     assert h2 * h2 + h3 * h3 + h5 * h5 <= 1.0 + 1e-12
     assert h1 * h1 + h4 * h4 <= 1.0 + 1e-12
+    # closed forms behind the bounds (phi = phi_d + pt, theta = theta_d + tt)
+    S, C = math.sin, math.cos
+    pm, tm, phi, theta = phi_d + pt / 2, theta_d + tt / 2, phi_d + pt, theta_d + tt
+    assert h1 == pytest.approx(C(tm) * (C(phi_d) + C(phi)) / 2, abs=1e-12)
+    assert h4 == pytest.approx(-S(tm) * (C(phi_d) + C(phi)) / 2, abs=1e-12)
+    assert h2 == pytest.approx(-S(pm) * (S(theta_d) + S(theta)) / 2, abs=1e-12)
+    assert h5 == pytest.approx(-S(pm) * (C(theta_d) + C(theta)) / 2, abs=1e-12)
+    assert h2 * h2 + h3 * h3 + h5 * h5 == pytest.approx(
+        C(pm) ** 2 + S(pm) ** 2 * C(tt / 2) ** 2, abs=1e-12)
 
 
 def test_appendix_a_with_planner_output():
@@ -262,6 +271,37 @@ def test_lyapunov_derivative_with_mu_equal_mu_d(case):
     re, ve = np.array(ot.r_err), np.array(ot.v_err)
     want = -c1 * re @ re - c2 * ve @ ve + w_s * ot.grad
     assert fd == pytest.approx(want, abs=1e-6 * (1.0 + abs(want)))
+
+
+@SETTINGS
+@given(case=cases, k=st.floats(0.2, 2.0), k_hat=st.floats(0.2, 2.0))
+def test_lyapunov_derivative_with_adaptation(case, k, k_hat):
+    """(3.8)-(3.13) without the coupling (eta = eta_d, so Delta = 0): with the true plant
+    mu = k u R_d e3 - g e3 and k_hat' from (3.11),
+    d/dt (|r~|^2/2 + |v~|^2/2 + k~^2/(2p)) = -c1|r~|^2 - c2|v~|^2 + w_s grad + k~ k_hat."""
+    (path, sp), r, v, rho, t, w_s, c1, c2, _ = case
+    r, v = np.array(r), np.array(v)
+    ot, _, vs, _ = _terms(path, sp, r, v, rho, t, c1, c2)
+    psi, p = 0.4, 0.05
+    u, phi_d, theta_d, flags = attitude_planner(ot.mu_d, psi, k_hat, G, WIDE)
+    if flags:
+        return  # guards active: (3.2) no longer holds exactly
+    Re3 = R_np(phi_d, theta_d, psi) @ E3
+    mu = k * u * Re3 - G * E3
+    rho_dot = vs - w_s
+    h = 1e-5
+
+    def V(tau):
+        o = _terms(path, sp, r + v * tau + 0.5 * mu * tau**2, v + mu * tau,
+                   rho + rho_dot * tau, t + tau, c1, c2)[0]
+        return 0.5 * (np.dot(o.r_err, o.r_err) + np.dot(o.v_err, o.v_err))
+
+    drive = u * float(np.array(ot.v_err) @ Re3)
+    k_tilde = k - k_hat
+    Vdot = (V(h) - V(-h)) / (2 * h) + k_tilde * (-k_hat_rate(p, drive, k_hat)) / p
+    re, ve = np.array(ot.r_err), np.array(ot.v_err)
+    want = -c1 * re @ re - c2 * ve @ ve + w_s * ot.grad + k_tilde * k_hat
+    assert Vdot == pytest.approx(want, abs=1e-5 * (1.0 + abs(want) + abs(drive)))
 
 
 # --------------------------------------------------------------------------------------------

@@ -107,6 +107,8 @@ def min_tangent_norm(path: Path, rho_lo: float, rho_hi: float,
     Samples n points and subtracts the largest possible dip between samples,
     ``sup|r_d^rho rho| * h / 2``. Returns (lower_bound, rho_at_sampled_min).
     """
+    if n < 2:
+        raise ValueError(f"min_tangent_norm needs n >= 2 samples, got {n}")
     if rho_hi <= rho_lo:
         _, d1, _ = path_eval(path, rho_lo)
         return math.sqrt(d1[0] ** 2 + d1[1] ** 2 + d1[2] ** 2), rho_lo

@@ -1,0 +1,170 @@
+"""The firmware's core: arming, the maneuver, one control step per plant frame. No I/O.
+
+``FirmwareCore.on_state(time_usec, measurement)`` is what the firmware runs for every state the
+plant sends (lockstep) or every tick (real-time): it detects duplicate frames, a reset (time
+going backwards) and missed frames, as ArduPilot's JSON backend does; advances the controller
+from the previous frame to this one with the previous step's held signals; evaluates the laws
+at this frame; logs one telemetry row; and returns the actuator command. ``gcs simulate`` and the
+``fcu`` process both run this class, so the two share every line of the step.
+
+Time: time_usec is the plant's clock [us]; t = (time_usec - t0) / 1e6 where t0 is the frame at
+which the maneuver started (t = 0 in every output).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from fcu import params as ptable
+from fcu.control import (
+    ControllerConfig,
+    ControllerState,
+    Evaluation,
+    Measurement,
+    advance,
+    evaluate,
+    initial_state,
+)
+from fcu.control.outer_loop import SAT_ASIN, SAT_FZ, SAT_KHAT, SAT_THETA, SAT_THRUST, SAT_TILT
+
+ZERO_TAU = (0.0, 0.0, 0.0)
+SAT_NAMES = {SAT_FZ: "fz", SAT_TILT: "tilt", SAT_THRUST: "thrust", SAT_KHAT: "k_hat",
+             SAT_THETA: "theta", SAT_ASIN: "asin"}
+
+
+@dataclass
+class FrameCounters:
+    """What the frame clock saw: steps run, duplicates, resets, missed frames."""
+
+    frames: int = 0
+    steps: int = 0
+    duplicates: int = 0
+    resets: int = 0
+    missed: int = 0
+    nonfinite: int = 0
+    saturations: dict[str, int] = field(default_factory=lambda: {n: 0 for n in SAT_NAMES.values()})
+
+
+class FirmwareCore:
+    """Arm/start state machine and the control step, driven by plant frames."""
+
+    def __init__(self, values: dict[str, float] | None = None, rate_hz: float = 500.0,
+                 log_row: Callable[[tuple[float, ...]], None] | None = None,
+                 notify: Callable[[str], None] | None = None) -> None:
+        self.values = ptable.defaults()
+        if values:
+            self.values.update(values)
+        self.cfg: ControllerConfig = ptable.controller_config(self.values)
+        self.expected_dt_us = int(round(1e6 / rate_hz))
+        self.log_row = log_row
+        self.notify = notify or (lambda text: None)
+        self.armed = False
+        self.running = False
+        self._start_pending = False
+        self.t0_usec: int | None = None
+        self.last_usec: int | None = None
+        self.st: ControllerState = initial_state(self.values["MAN_KHAT0"], self.values["MAN_RHO0"])
+        self.ev: Evaluation | None = None
+        self.meas: Measurement | None = None
+        self.reply: tuple[float, tuple[float, float, float]] = (0.0, ZERO_TAU)
+        self.c = FrameCounters()
+
+    # -- parameters and commands ----------------------------------------------------------
+    def set_params(self, values: dict[str, float]) -> None:
+        """Take a new full parameter set (already validated); applies from the next step."""
+        self.values = dict(values)
+        self.cfg = ptable.controller_config(self.values)
+
+    def arm(self) -> str | None:
+        """Arm; returns a refusal reason or None."""
+        errs = ptable.validate(self.values)
+        if errs:
+            return f"arming refused: {errs[0]}"
+        self.armed = True
+        return None
+
+    def disarm(self) -> None:
+        """Disarm; ends a running maneuver."""
+        self.stop()
+        self.armed = False
+
+    def start(self) -> str | None:
+        """Start the maneuver at the next frame; returns a refusal reason or None."""
+        if not self.armed:
+            return "start refused: not armed"
+        if self.running:
+            return "start refused: the maneuver is already running"
+        problem = ptable.path_problem(self.values)
+        if problem:
+            return f"start refused: {problem}"
+        self.running = True
+        self._start_pending = True
+        return None
+
+    def stop(self) -> None:
+        """End the maneuver; outputs go to zero and the plant is held."""
+        self.running = False
+        self._start_pending = False
+        self.reply = (0.0, ZERO_TAU)
+
+    @property
+    def t(self) -> float:
+        """Maneuver time of the last frame [s] (0 before the start)."""
+        if self.t0_usec is None or self.last_usec is None or not self.running:
+            return 0.0
+        return (self.last_usec - self.t0_usec) / 1e6
+
+    # -- the step -------------------------------------------------------------------------
+    def on_state(self, time_usec: int, m: Measurement) -> tuple[float, tuple[float, float, float]]:
+        """Run one frame; returns (u [N], tau FLU [N m]) to hold until the next frame."""
+        c = self.c
+        c.frames += 1
+        last = self.last_usec
+        if last is not None:
+            if time_usec == last:
+                c.duplicates += 1
+                return self.reply
+            if time_usec < last:
+                c.resets += 1
+                if self.running:
+                    self.notify("plant reset detected (time went backwards): maneuver stopped")
+                    self.stop()
+                last = None
+            elif time_usec - last > self.expected_dt_us * 3 // 2:
+                c.missed += (time_usec - last) // self.expected_dt_us - 1
+        self.last_usec = time_usec
+        self.meas = m
+        if not self.running:
+            return self.reply
+        cfg = self.cfg
+        if self._start_pending or last is None:
+            self._start_pending = False
+            self.t0_usec = time_usec
+            self.st = initial_state(self.values["MAN_KHAT0"], self.values["MAN_RHO0"])
+        else:
+            self.st = advance(cfg, self.st, self.ev, (time_usec - last) / 1e6)
+        st = self.st
+        t = (time_usec - self.t0_usec) / 1e6
+        ev = evaluate(cfg, st, m, t)
+        self.ev = ev
+        c.steps += 1
+        if ev.sat:
+            for bit, name in SAT_NAMES.items():
+                if ev.sat & bit:
+                    c.saturations[name] += 1
+        u, tau = ev.u, ev.tau
+        if not (math.isfinite(u) and math.isfinite(tau[0]) and math.isfinite(tau[1])
+                and math.isfinite(tau[2])):
+            c.nonfinite += 1
+            self.notify("non-finite controller output: maneuver stopped, outputs zeroed")
+            self.stop()
+            return self.reply
+        self.reply = (u, tau)
+        if self.log_row is not None:
+            r, rd, eta = m.r, ev.r_d, m.eta
+            self.log_row((t, r[0], r[1], r[2], rd[0], rd[1], rd[2], eta[0], eta[1], eta[2],
+                          ev.phi_d, ev.theta_d, ev.psi_d, st.rho, ev.rho_dot, ev.v_s,
+                          1.0 / st.k_hat, u, tau[0], tau[1], tau[2]))
+        return self.reply
