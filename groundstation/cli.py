@@ -11,7 +11,6 @@ Exit codes: 0 success, 2 bad input (the message names what is wrong; nothing is 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -52,30 +51,11 @@ def _nonnegative(name: str):
     return parse
 
 
-def print_summary(s: dict, wall: float, out: Path, stream=sys.stdout) -> None:
-    """The short stdout summary shared by ``simulate`` and ``sitl``."""
-    m_true = s.get("m_true")
-    mt = f" (true {m_true:g} kg)" if m_true is not None else ""
-    lines = [
-        f"flew {s['t_end']:g} s in {wall:.2f} s wall time, real-time factor "
-        f"{s['t_end'] / wall if wall > 0 else float('inf'):.1f}x",
-        f"final m_hat           {s['m_hat_final']:.4f} kg{mt}",
-        f"after t >= {s['transient']:g} s:",
-        f"  position error |r - r_d|     rms {s['pos_err_rms']:.4g} m, max {s['pos_err_max']:.4g} m"
-        f", final |r~|^2 {s['pos_err_sq_final']:.4g} m^2",
-        f"  attitude error |eta - eta_d| rms {s['att_err_rms']:.4g} rad, max "
-        f"{s['att_err_max']:.4g} rad",
-        f"  speed error |rho_dot - v_s|  max {s['speed_err_max']:.4g} 1/s",
-        f"outputs in {out}/: telemetry.csv, fig3.png .. fig6.png, summary.json",
-    ]
-    print("\n".join(lines), file=stream)
-
-
 def cmd_simulate(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from groundstation import figures, telemetry
+    from groundstation.outputs import print_summary, write_outputs
     from groundstation.simulate import run_closed_loop
 
     sc = load_scenario(args.scenario)  # validates everything before anything is written
@@ -98,17 +78,59 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                                     progress=lambda k, n: bar.update(task, completed=k / n))
     wall = time.perf_counter() - t0
 
-    cols = {c: [r[i] for r in rows] for i, c in enumerate(telemetry.COLUMNS)}
-    bad = [c for c, v in cols.items() if not all(math.isfinite(x) for x in v)]
-    s = telemetry.summary(cols, sc.plant.m, transient)
-    s.update({"scenario": sc.name, "rate_hz": rate, "duration_s": duration, "wall_s": wall,
-              "saturation_flags": sat, "rows": len(rows)})
-    out.mkdir(parents=True, exist_ok=True)
-    telemetry.write_csv(out / "telemetry.csv", rows)
-    figures.draw_all(cols, sc.plant.m, out)
-    telemetry.atomic_write_bytes(out / "summary.json",
-                                 (json.dumps(s, indent=2, sort_keys=True) + "\n").encode())
+    s, bad = write_outputs(out, rows, sc.plant.m, transient,
+                           {"scenario": sc.name, "mode": "simulate", "rate_hz": rate,
+                            "duration_s": duration, "wall_s": wall, "saturation_flags": sat})
     print_summary(s, wall, out)
+    if bad:
+        print(f"gcs: error: the flight diverged: non-finite values in {', '.join(bad)}",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_sitl(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from groundstation.client import ClientError
+    from groundstation.outputs import print_summary, write_outputs
+    from groundstation.sitl import Ports, ProcessDied, fly
+
+    sc = load_scenario(args.scenario)  # validates everything before anything starts
+    duration = args.duration if args.duration is not None else sc.duration
+    rate = args.rate if args.rate is not None else sc.rate
+    if rate * duration < 1.0:
+        raise UsageError(f"--duration {duration:g} at --rate {rate:g} is less than one step")
+    transient = args.transient if args.transient is not None else min(50.0, duration / 4.0)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} exists and is not a directory")
+    ports = Ports(args.plant_port, args.gcs_port, args.api_port)
+    console = Console(stderr=True)
+    t0 = time.perf_counter()
+    try:
+        with Progress(TextColumn("flying {task.fields[name]} (sitl)"), BarColumn(),
+                      TextColumn("{task.percentage:>5.1f}%"), TimeRemainingColumn(),
+                      console=console, transient=True) as bar:
+            task = bar.add_task("sitl", total=1.0, name=sc.name)
+            res = fly(sc, args.scenario, out, duration, rate, args.realtime, ports,
+                      progress=lambda t, T: bar.update(task, completed=t / T))
+    except ProcessDied as e:
+        print(f"gcs: error: {e}", file=sys.stderr)
+        return 1
+    except (ClientError, RuntimeError) as e:
+        print(f"gcs: error: {e}", file=sys.stderr)
+        return 1
+    total = time.perf_counter() - t0
+    s, bad = write_outputs(out, res["rows"], sc.plant.m, transient,
+                           {"scenario": sc.name, "mode": "realtime" if args.realtime
+                            else "lockstep", "rate_hz": rate, "duration_s": duration,
+                            "wall_s": res["wall"], "wall_total_s": total,
+                            "params_uploaded": res["changed"]})
+    print_summary(s, res["wall"], out, extra_files=", flight.tlog, fcu.log, sim-bridge.log")
+    print(f"sitl: uploaded {res['changed']} parameters; real-time factor of the flight "
+          f"{duration / res['wall']:.1f}x ({total:.1f} s in all)")
     if bad:
         print(f"gcs: error: the flight diverged: non-finite values in {', '.join(bad)}",
               file=sys.stderr)
@@ -148,6 +170,19 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--transient", type=_nonnegative("--transient"),
                     help="seconds excluded from the error summary (default min(50, duration/4))")
     sp.set_defaults(func=cmd_simulate)
+
+    st = sub.add_parser("sitl", help="fly a scenario through fcu and sim-bridge processes")
+    st.add_argument("scenario", help="built-in scenario name (e.g. paper) or a .toml file")
+    st.add_argument("--out", required=True, help="output directory")
+    st.add_argument("--duration", type=_positive("--duration"), help="maneuver seconds")
+    st.add_argument("--rate", type=_positive("--rate"), help="control rate in Hz")
+    st.add_argument("--realtime", action="store_true", help="real-time clocks, not lockstep")
+    st.add_argument("--transient", type=_nonnegative("--transient"),
+                    help="seconds excluded from the error summary (default min(50, duration/4))")
+    st.add_argument("--plant-port", type=int, default=4560, help="sim-bridge UDP port")
+    st.add_argument("--gcs-port", type=int, default=14550, help="firmware ground-station port")
+    st.add_argument("--api-port", type=int, default=14540, help="firmware API port")
+    st.set_defaults(func=cmd_sitl)
 
     sc = sub.add_parser("scenarios", help="list the built-in scenarios")
     sc.set_defaults(func=cmd_scenarios)

@@ -1,0 +1,424 @@
+"""``fcu``: the firmware process. Sockets, clocks, scheduling; the math lives in fcu.control and
+the step in fcu.firmware.
+
+    fcu [--mode lockstep|realtime] [--rate HZ] [--plant HOST:PORT] [--bind ADDR]
+        [--gcs-port 14550] [--api-port 14540] [--sysid 1] [--params FILE] [--log-dir DIR]
+
+Links (all UDP, MAVLink 2, common dialect):
+  plant   sends HEARTBEAT (1 Hz wall) to the bridge at --plant; receives ODOMETRY, answers each
+          with one HIL_ACTUATOR_CONTROLS (lockstep) or sends one per tick (real-time).
+  gcs/api bound to --gcs-port and --api-port, each answering whoever talks to it: HEARTBEAT
+          1 Hz, telemetry streams (fcu.streams), the parameter protocol (fcu.param_server),
+          COMMAND_LONG (arm/disarm, mission start, set message interval, request message).
+
+Lockstep: the plant owns time; the firmware's clock is the time_usec of the last state, and it
+runs exactly one control step per new state. Real-time: a fixed-rate loop on the wall clock
+that uses the newest state and counts overruns and period jitter.
+
+Each maneuver is logged onboard (fcu.onboard_log) into --log-dir. On SIGTERM/SIGINT the firmware
+closes the log, prints one summary line on stderr and exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import select
+import signal
+import sys
+import time
+from array import array
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from fcu import streams, wire
+from fcu.firmware import FirmwareCore
+from fcu.mavlink_link import Addr, UdpLink
+from fcu.onboard_log import LogWriter
+from fcu.param_server import ParamServer
+
+M = mavlink
+PEER_TIMEOUT_S = 10.0  # a ground station that says nothing for this long stops getting telemetry
+PLANT_TIMEOUT_S = 1.0  # SYS_STATUS health drops when no state arrived for this long (wall)
+
+
+def _hostport(text: str) -> Addr:
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+class Firmware:
+    """The firmware process: links, clocks, parameters, commands, telemetry, onboard log."""
+
+    def __init__(self, mode: str = "lockstep", rate: float = 500.0,
+                 plant: Addr = ("127.0.0.1", 4560), bind: str = "127.0.0.1",
+                 gcs_ports: tuple[int, ...] = (14550, 14540), sysid: int = 1,
+                 params_file: Path | None = None, log_dir: Path | None = None) -> None:
+        self.mode = mode
+        self.lockstep = mode == "lockstep"
+        self.rate = rate
+        self.sysid = sysid
+        self.t_boot = time.monotonic()
+        self.plant = UdpLink(bind=(bind, 0), remote=plant, sysid=sysid, compid=1)
+        self.gcs = [UdpLink(bind=(bind, p), sysid=sysid, compid=1) for p in gcs_ports]
+        self.sched = {id(link): streams.StreamSchedule() for link in self.gcs}
+        self._addr_link: dict[Addr, UdpLink] = {}
+        self.params = ParamServer(params_file, sysid, 1, send=self._send_to,
+                                  on_change=self._params_changed)
+        self.params.locked = self._param_locked
+        self.log_dir = Path(log_dir) if log_dir else None
+        self.log: LogWriter | None = None
+        self.log_count = 0
+        self.last_row: tuple[float, ...] | None = None
+        self.last_row_usec = 0
+        self.core = FirmwareCore(self.params.values, rate, log_row=self._log_row,
+                                 notify=self.statustext)
+        self.plant_seen = -math.inf  # wall time of the last state
+        self.fw_time = 0.0  # firmware clock [s]
+        self.stop_requested = False
+        self.overruns = 0
+        self.jitter_us = array("f")
+        self._busy = 0.0
+        self._busy_since = time.monotonic()
+        self._load = 0
+        for w in self.params.warnings:
+            print(f"fcu: {w}", file=sys.stderr)
+
+    # -- helpers --------------------------------------------------------------------------
+    def plant_alive(self) -> bool:
+        return time.monotonic() - self.plant_seen < PLANT_TIMEOUT_S
+
+    def dropped_total(self) -> int:
+        return self.plant.stats.rx_dropped + sum(g.stats.rx_dropped for g in self.gcs)
+
+    def drop_rate_permyriad(self) -> int:
+        rx = self.plant.stats.rx_datagrams + sum(g.stats.rx_datagrams for g in self.gcs)
+        return int(10000 * self.dropped_total() / rx) if rx else 0
+
+    def load_permille(self) -> int:
+        return self._load
+
+    def time_boot_ms(self) -> int:
+        return int(self.fw_time * 1000) & 0xFFFFFFFF
+
+    def _send_to(self, msg: M.MAVLink_message, addr: Addr) -> None:
+        link = self._addr_link.get(addr)
+        if link is not None:
+            link.send(msg, addr)
+
+    def statustext(self, text: str, severity: int = M.MAV_SEVERITY_WARNING) -> None:
+        """Send a STATUSTEXT to every ground station (and echo it on stderr)."""
+        print(f"fcu: {text}", file=sys.stderr)
+        msg = M.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0)
+        for link in self.gcs:
+            link.send_to_peers(msg)
+
+    def _params_changed(self, values: dict[str, float]) -> None:
+        self.core.set_params(values)
+
+    def _param_locked(self, name: str) -> str | None:
+        if self.core.running and name.startswith(("PTH_", "SPD_", "MAN_RHO0", "MAN_KHAT0")):
+            return f"{name} cannot change while the maneuver runs"
+        return None
+
+    # -- onboard log ----------------------------------------------------------------------
+    def _log_row(self, row: tuple[float, ...]) -> None:
+        self.last_row = row
+        self.last_row_usec = self.core.last_usec or 0
+        if self.log is not None:
+            self.log.write(row)
+
+    def _open_log(self) -> None:
+        if self.log_dir is None:
+            return
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.log_count += 1
+        path = self.log_dir / f"maneuver_{os.getpid()}_{self.log_count:03d}.bin"
+        meta = {"sysid": self.sysid, "mode": self.mode, "rate_hz": self.rate,
+                "params": self.core.values}
+        self.log = LogWriter(path, meta)
+
+    def _close_log(self) -> None:
+        if self.log is not None:
+            path = self.log.close()
+            self.statustext(f"log {path.name} {self.log.rows} rows", M.MAV_SEVERITY_INFO)
+            self.log = None
+
+    # -- commands -------------------------------------------------------------------------
+    def _ack(self, link: UdpLink, addr: Addr, cmd: int, result: int, msg=None) -> None:
+        link.send(M.MAVLink_command_ack_message(cmd, result, 0, 0, msg.get_srcSystem() if msg
+                                                else 0, msg.get_srcComponent() if msg else 0),
+                  addr)
+
+    def handle_command(self, msg: M.MAVLink_command_long_message, link: UdpLink,
+                       addr: Addr) -> None:
+        if msg.target_system not in (0, self.sysid) or msg.target_component not in (0, 1):
+            return
+        cmd = msg.command
+        ok, denied = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED
+        if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            if msg.param1 >= 0.5:
+                reason = self.core.arm()
+                if reason:
+                    self.statustext(reason)
+                    return self._ack(link, addr, cmd, denied, msg)
+                self.statustext("armed", M.MAV_SEVERITY_INFO)
+            else:
+                was = self.core.running
+                self.core.disarm()
+                self._close_log()
+                self.statustext("disarmed" + (": maneuver stopped" if was else ""),
+                                M.MAV_SEVERITY_INFO)
+            return self._ack(link, addr, cmd, ok, msg)
+        if cmd == M.MAV_CMD_MISSION_START:
+            if self.lockstep and not self.plant_alive():
+                self.statustext("start refused: no state from the plant")
+                return self._ack(link, addr, cmd, M.MAV_RESULT_TEMPORARILY_REJECTED, msg)
+            reason = self.core.start()
+            if reason:
+                self.statustext(reason)
+                return self._ack(link, addr, cmd, denied, msg)
+            self._open_log()
+            self.statustext("maneuver started", M.MAV_SEVERITY_INFO)
+            return self._ack(link, addr, cmd, ok, msg)
+        if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            good = self.sched[id(link)].set_interval(int(msg.param1), msg.param2)
+            return self._ack(link, addr, cmd, ok if good else denied, msg)
+        if cmd == M.MAV_CMD_REQUEST_MESSAGE or cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            mid = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if cmd != M.MAV_CMD_REQUEST_MESSAGE \
+                else int(msg.param1)
+            out = self._one_shot(mid)
+            self._ack(link, addr, cmd, ok if out else denied, msg)
+            for m in out:
+                link.send(m, addr)
+            return None
+        return self._ack(link, addr, cmd, M.MAV_RESULT_UNSUPPORTED, msg)
+
+    def _one_shot(self, mid: int) -> list[M.MAVLink_message]:
+        if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            caps = (M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                    | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                    | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
+            return [M.MAVLink_autopilot_version_message(caps, 0x01000000, 0, 0, 0, [0] * 8,
+                                                        [0] * 8, [0] * 8, 0, 0, self.sysid)]
+        if mid == streams.HEARTBEAT:
+            return [streams.heartbeat(self.core.armed, self.core.running)]
+        if mid in streams.STREAMABLE:
+            return streams.build(mid, self, self.time_boot_ms())
+        return []
+
+    # -- receive --------------------------------------------------------------------------
+    def handle_gcs(self, link: UdpLink, now: float) -> None:
+        for msg, addr in link.recv(now):
+            self._addr_link[addr] = link
+            mtype = msg.get_type()
+            if mtype == "COMMAND_LONG":
+                self.handle_command(msg, link, addr)
+            elif mtype.startswith("PARAM_"):
+                self.params.handle(msg, addr, now)
+
+    def handle_plant(self, now: float) -> None:
+        for msg, _addr in self.plant.recv(now):
+            if msg.get_type() != "ODOMETRY":
+                continue
+            meas = wire.measurement_from_odometry(msg)
+            if meas is None:
+                self.plant.stats.drop("bad-odometry")
+                continue
+            self.plant_seen = now
+            if self.lockstep:
+                self.step(msg.time_usec, meas)
+            else:
+                self._newest = (msg.time_usec, meas)
+
+    def step(self, time_usec: int, meas) -> None:
+        """One control step at firmware time time_usec [us]; reply to the plant; stream."""
+        core = self.core
+        was_running = core.running
+        u, tau = core.on_state(time_usec, meas)
+        self.plant.send(wire.actuator_message(time_usec if self.lockstep else self._fw_usec(),
+                                              u, tau, core.armed, core.running, self.lockstep))
+        if was_running and not core.running:
+            self._close_log()
+        self.fw_time = time_usec / 1e6 if self.lockstep else self.fw_time
+        self.stream(self.fw_time)
+
+    def _fw_usec(self) -> int:
+        return int(self.fw_time * 1e6)
+
+    def stream(self, now_fw: float) -> None:
+        for link in self.gcs:
+            if not link.peers:
+                continue
+            for mid in self.sched[id(link)].due(now_fw):
+                for m in streams.build(mid, self, self.time_boot_ms()):
+                    link.send_to_peers(m)
+
+    # -- wall-clock housekeeping -----------------------------------------------------------
+    def housekeeping(self, now: float) -> None:
+        hb = streams.heartbeat(self.core.armed, self.core.running)
+        self.plant.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4,
+                                                    hb.base_mode, hb.custom_mode,
+                                                    hb.system_status, 3))
+        for link in self.gcs:
+            for addr, seen in list(link.peers.items()):
+                if now - seen > PEER_TIMEOUT_S:
+                    del link.peers[addr]
+            link.send_to_peers(hb)
+        span = now - self._busy_since
+        if span > 0:
+            self._load = int(1000 * self._busy / span)
+        self._busy, self._busy_since = 0.0, now
+
+    # -- loops ----------------------------------------------------------------------------
+    def run(self) -> None:
+        if self.lockstep:
+            self._run_lockstep()
+        else:
+            self._run_realtime()
+
+    def _poll(self, timeout: float, now: float) -> None:
+        socks = [self.plant.sock] + [g.sock for g in self.gcs]
+        try:
+            ready, _, _ = select.select(socks, [], [], max(0.0, timeout))
+        except InterruptedError:
+            return
+        if not ready:
+            return
+        t0 = time.monotonic()
+        if self.plant.sock in ready:
+            self.handle_plant(t0)
+        for g in self.gcs:
+            if g.sock in ready:
+                self.handle_gcs(g, t0)
+        self._busy += time.monotonic() - t0
+
+    def _run_lockstep(self) -> None:
+        next_hk = time.monotonic()
+        while not self.stop_requested:
+            now = time.monotonic()
+            if now >= next_hk:
+                self.housekeeping(now)
+                next_hk = now + 1.0
+            self.params.tick(now)
+            timeout = 0.002 if self.params_busy() else min(0.05, next_hk - now)
+            self._poll(timeout, now)
+
+    def params_busy(self) -> bool:
+        return bool(getattr(self.params, "streaming", False))
+
+    def _run_realtime(self) -> None:
+        period = 1.0 / self.rate
+        self._newest = None
+        start = time.monotonic()
+        next_tick = start + period
+        next_hk = start
+        prev_tick = None
+        while not self.stop_requested:
+            now = time.monotonic()
+            if now >= next_hk:
+                self.housekeeping(now)
+                next_hk = now + 1.0
+            self.params.tick(now)
+            if now < next_tick:
+                self._poll(min(next_tick - now, 0.002 if self.params_busy() else 0.05), now)
+                continue
+            # the tick: period error and overruns, then one step with the newest state
+            late = now - next_tick
+            if prev_tick is not None:
+                self.jitter_us.append((now - prev_tick - period) * 1e6)
+            prev_tick = now
+            if late > period:
+                self.overruns += int(late // period)
+                next_tick = now + period
+            else:
+                next_tick += period
+            self.fw_time = now - start
+            if self._newest is not None:
+                self.step(self._fw_usec(), self._newest[1])
+            else:
+                self.stream(self.fw_time)
+            self._poll(0.0, now)
+
+    def summary(self) -> str:
+        c = self.core.c
+        sat = ", ".join(f"{k} {v}" for k, v in c.saturations.items() if v) or "none"
+        parts = [f"fcu: {self.mode} exit: frames {c.frames}, steps {c.steps}, duplicates "
+                 f"{c.duplicates}, resets {c.resets}, missed {c.missed}, dropped "
+                 f"{self.dropped_total()}, non-finite {c.nonfinite}, saturations: {sat}"]
+        if not self.lockstep:
+            js = sorted(abs(x) for x in self.jitter_us)
+            if js:
+                p = lambda q: js[min(len(js) - 1, int(q * (len(js) - 1)))]  # noqa: E731
+                parts.append(f"overruns {self.overruns}, period error p50 {p(0.5):.0f} us, "
+                             f"p99 {p(0.99):.0f} us, max {js[-1]:.0f} us")
+        return "; ".join(parts)
+
+    def close(self) -> None:
+        if self.core.running:
+            self.core.stop()
+        self._close_log()
+        for link in [self.plant, *self.gcs]:
+            link.close()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="fcu", description="maneuver-sitl firmware")
+    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    ap.add_argument("--rate", type=float, default=500.0, help="control rate [Hz]")
+    ap.add_argument("--plant", type=_hostport, default=("127.0.0.1", 4560),
+                    help="the sim-bridge's HOST:PORT")
+    ap.add_argument("--bind", default="127.0.0.1", help="address every port binds to")
+    ap.add_argument("--gcs-port", type=int, default=14550)
+    ap.add_argument("--api-port", type=int, default=14540)
+    ap.add_argument("--sysid", type=int, default=1)
+    ap.add_argument("--params", type=Path, default=None,
+                    help="parameter file (persisted; default parameters_sys<ID>.params)")
+    ap.add_argument("--log-dir", type=Path, default=None, help="onboard log directory")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    errors = []
+    if not (math.isfinite(args.rate) and 1.0 <= args.rate <= 10000.0):
+        errors.append(f"--rate must be within [1, 10000] Hz, got {args.rate:g}")
+    if not 1 <= args.sysid <= 255:
+        errors.append(f"--sysid must be within [1, 255], got {args.sysid}")
+    for name in ("gcs_port", "api_port"):
+        p = getattr(args, name)
+        if not 0 <= p < 65536:
+            errors.append(f"--{name.replace('_', '-')} must be a UDP port, got {p}")
+    if errors:
+        print(f"fcu: error: {errors[0]}", file=sys.stderr)
+        return 2
+    params_file = args.params or Path(f"parameters_sys{args.sysid}.params")
+    try:
+        fw = Firmware(args.mode, args.rate, args.plant, args.bind, (args.gcs_port, args.api_port),
+                      args.sysid, params_file, args.log_dir)
+    except OSError as e:
+        print(f"fcu: error: cannot open a port: {e}", file=sys.stderr)
+        return 2
+
+    def on_signal(signum, frame):
+        fw.stop_requested = True
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    print(f"fcu: sysid {args.sysid}, {args.mode} at {args.rate:g} Hz, plant "
+          f"{args.plant[0]}:{args.plant[1]}, gcs {args.bind}:{args.gcs_port}, api "
+          f"{args.bind}:{args.api_port}", file=sys.stderr, flush=True)
+    try:
+        fw.run()
+    finally:
+        fw.close()
+        print(fw.summary(), file=sys.stderr, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,151 @@
+"""A MAVLink 2 endpoint on one UDP socket: encode, send, receive and decode, never raising on
+what arrives over the wire.
+
+Used by the firmware (plant link and ground-station links), the plant bridge and the ground
+station. Each datagram is decoded on its own (UDP carries whole frames; a truncated frame must
+not glue onto the next datagram), with pymavlink's robust parsing; anything that is not a valid
+message (bad CRC, bad length, garbage, a message id unknown to the common dialect, a decoder
+exception) is counted in ``stats`` and dropped.
+"""
+
+from __future__ import annotations
+
+import errno
+import socket
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mavlink
+
+Addr = tuple[str, int]
+
+
+@dataclass
+class LinkStats:
+    """Counters of one link."""
+
+    rx_datagrams: int = 0
+    rx_messages: int = 0
+    rx_dropped: int = 0  # bytes/frames that did not decode into a message
+    tx_messages: int = 0
+    tx_errors: int = 0
+    by_reason: dict[str, int] = field(default_factory=dict)
+
+    def drop(self, reason: str) -> None:
+        self.rx_dropped += 1
+        key = reason.split(" ")[0][:40] if reason else "unknown"
+        self.by_reason[key] = self.by_reason.get(key, 0) + 1
+
+
+class UdpLink:
+    """One UDP socket speaking MAVLink 2.
+
+    ``bind``: local (host, port) to listen on (port 0 picks a free one); ``remote``: a fixed peer
+    to send to (optional: otherwise replies go to whoever last sent a valid message, see
+    ``peers``). ``sysid``/``compid`` are this end's MAVLink identity.
+    """
+
+    def __init__(self, bind: Addr = ("127.0.0.1", 0), remote: Addr | None = None,
+                 sysid: int = 1, compid: int = 1, rcvbuf: int = 4 << 20) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, rcvbuf)
+        except OSError:
+            pass
+        self.sock.bind(bind)
+        self.sock.setblocking(False)
+        self.remote = remote
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.mav.robust_parsing = True
+        self._rx = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self._rx.robust_parsing = True
+        self.stats = LinkStats()
+        self.peers: dict[Addr, float] = {}  # peer address -> time of its last valid message
+        self.last_peer: Addr | None = None
+
+    @property
+    def address(self) -> Addr:
+        return self.sock.getsockname()
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def close(self) -> None:
+        self.sock.close()
+
+    # -- sending --------------------------------------------------------------------------
+    def pack(self, msg: mavlink.MAVLink_message) -> bytes:
+        """Encode ``msg`` with this end's identity and sequence number."""
+        return msg.pack(self.mav)
+
+    def send_bytes(self, data: bytes, addr: Addr | None = None) -> bool:
+        """Send one datagram to ``addr`` (or the fixed remote, or the last peer)."""
+        dest = addr or self.remote or self.last_peer
+        if dest is None:
+            return False
+        try:
+            self.sock.sendto(data, dest)
+        except OSError as e:
+            # ECONNREFUSED shows up on Linux when the peer's port is closed; EAGAIN when full
+            self.stats.tx_errors += 1
+            if e.errno not in (errno.ECONNREFUSED, errno.EAGAIN, errno.ENOBUFS, errno.EPERM):
+                raise
+            return False
+        self.stats.tx_messages += 1
+        return True
+
+    def send(self, msg: mavlink.MAVLink_message, addr: Addr | None = None) -> bool:
+        """Encode and send one message; returns False if there is nowhere to send or it failed."""
+        return self.send_bytes(self.pack(msg), addr)
+
+    def send_to_peers(self, msg: mavlink.MAVLink_message) -> None:
+        """Encode once, send to every known peer (a ground-station link's broadcast)."""
+        data = self.pack(msg)
+        for addr in list(self.peers):
+            self.send_bytes(data, addr)
+
+    # -- receiving ------------------------------------------------------------------------
+    def decode_datagram(self, data: bytes) -> list[mavlink.MAVLink_message]:
+        """Decode the frames of one datagram; drop (and count) everything invalid."""
+        rx = self._rx
+        rx.buf = bytearray()
+        rx.buf_index = 0
+        rx.expected_length = mavlink.HEADER_LEN_V1 + 2
+        rx.have_prefix_error = False
+        out: list[mavlink.MAVLink_message] = []
+        try:
+            msgs = rx.parse_buffer(data) or []
+        except Exception as e:  # noqa: BLE001 - whatever the wire brings, the link survives
+            self.stats.drop(type(e).__name__)
+            return out
+        for m in msgs:
+            if (isinstance(m, mavlink.MAVLink_bad_data) or m.get_msgId() < 0
+                    or m.get_type().startswith(("BAD_DATA", "UNKNOWN"))):
+                self.stats.drop(getattr(m, "reason", "bad data"))
+            else:
+                out.append(m)
+        if rx.buf_len() > 0:  # a truncated frame at the end of the datagram
+            self.stats.drop("truncated")
+        return out
+
+    def recv(self, now: float = 0.0,
+             max_datagrams: int = 256) -> list[tuple[mavlink.MAVLink_message, Addr]]:
+        """Read every waiting datagram (up to ``max_datagrams``) without blocking."""
+        out: list[tuple[mavlink.MAVLink_message, Addr]] = []
+        for _ in range(max_datagrams):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                # e.g. ECONNREFUSED reported for an earlier send; nothing to read
+                break
+            self.stats.rx_datagrams += 1
+            msgs = self.decode_datagram(data)
+            if msgs:
+                self.peers[addr] = now
+                self.last_peer = addr
+            for m in msgs:
+                self.stats.rx_messages += 1
+                out.append((m, addr))
+        return out

@@ -1,0 +1,234 @@
+"""QGroundControl's ``.params`` text format, shared by the firmware's parameter store and the
+ground station (``gcs param save|load``).
+
+A file is a header of ``#`` comment lines, as QGroundControl writes it::
+
+    # Onboard parameters for Vehicle 1
+    #
+    # Stack: PX4 Pro
+    # Vehicle: Multi-Rotor
+    # Version: maneuver-sitl 0.1.0
+    #
+    # MAV ID  COMPONENT ID  PARAM NAME  VALUE (TYPE)
+
+followed by one tab-separated line per parameter::
+
+    sysid<TAB>compid<TAB>NAME<TAB>VALUE<TAB>TYPE
+
+with TYPE the MAV_PARAM_TYPE number (9 REAL32, 6 INT32; the other MAVLink integer types 1-8
+and 10 REAL64 are read too). Floats are written in ``repr`` form (the shortest text that reads
+back as the same double, so a float32 value survives exactly), integers as integers. Values
+carry the parameter's own unit (see ``fcu.params``).
+
+Writing is atomic (temporary file in the same folder, fsync, rename). Reading raises
+``ValueError("path:line: reason")`` on a malformed line; unknown parameter names are returned
+as they are (whether they are acceptable is the caller's business).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from fcu.params import BY_NAME
+
+MAV_PARAM_TYPE_INT32 = 6
+MAV_PARAM_TYPE_REAL32 = 9
+
+#: MAV_PARAM_TYPE numbers this module reads, and their names.
+PARAM_TYPES: dict[int, str] = {
+    1: "UINT8", 2: "INT8", 3: "UINT16", 4: "INT16", 5: "UINT32", 6: "INT32", 7: "UINT64",
+    8: "INT64", 9: "REAL32", 10: "REAL64",
+}
+_FLOAT_TYPES = (9, 10)
+
+HEADER_COLUMNS = "# MAV ID  COMPONENT ID  PARAM NAME  VALUE (TYPE)"
+
+
+@dataclass(frozen=True, slots=True)
+class ParamEntry:
+    """One parameter line of a ``.params`` file (``line`` is its 1-based line number)."""
+
+    sysid: int
+    compid: int
+    name: str
+    value: float
+    type: int
+    line: int
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("maneuver-sitl")
+    except Exception:  # noqa: BLE001 - not installed: the header line is informational only
+        return "dev"
+
+
+def param_type_for(name: str, value: float) -> int:
+    """The MAV_PARAM_TYPE a value is written with: from the parameter table for a known name,
+    else INT32 for a Python ``int`` and REAL32 for anything else."""
+    p = BY_NAME.get(name)
+    if p is not None:
+        return MAV_PARAM_TYPE_INT32 if p.kind == "i" else MAV_PARAM_TYPE_REAL32
+    if isinstance(value, int) and not isinstance(value, bool):
+        return MAV_PARAM_TYPE_INT32
+    return MAV_PARAM_TYPE_REAL32
+
+
+def format_value(value: float, ptype: int) -> str:
+    """Render one value: integers as integers, floats in ``repr`` form. Raises ValueError for a
+    non-finite value or a non-integral value of an integer type."""
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"value {value!r} is not finite")
+    if ptype in _FLOAT_TYPES:
+        return repr(v)
+    if v != int(v):
+        raise ValueError(f"value {value!r} is not an integer but the type is "
+                         f"{PARAM_TYPES.get(ptype, ptype)}")
+    return str(int(v))
+
+
+def format_params(values: Mapping[str, float], sysid: int = 1, compid: int = 1) -> str:
+    """Render ``{name: value}`` as ``.params`` text (QGroundControl's header, names in the given
+    order). Raises ValueError for a name that cannot be written or a bad value."""
+    lines = [
+        f"# Onboard parameters for Vehicle {sysid}",
+        "#",
+        "# Stack: PX4 Pro",
+        "# Vehicle: Multi-Rotor",
+        f"# Version: maneuver-sitl {_version()}",
+        "#",
+        HEADER_COLUMNS,
+    ]
+    for name, value in values.items():
+        if not name or len(name) > 16 or any(c.isspace() or c == "#" for c in name):
+            raise ValueError(f"cannot write parameter name {name!r}")
+        ptype = param_type_for(name, value)
+        try:
+            text = format_value(value, ptype)
+        except ValueError as e:
+            raise ValueError(f"{name}: {e}") from None
+        lines.append(f"{sysid}\t{compid}\t{name}\t{text}\t{ptype}")
+    return "\n".join(lines) + "\n"
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder, fsync and rename, so
+    the file is either the old one or the complete new one."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    try:  # make the rename itself durable
+        dfd = os.open(path.parent, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(dfd)
+    except OSError:
+        pass
+    finally:
+        os.close(dfd)
+
+
+def write_params(path: Path | str, values: Mapping[str, float], sysid: int = 1,
+                 compid: int = 1) -> None:
+    """Write ``{name: value}`` to ``path`` in ``.params`` format, atomically."""
+    atomic_write_bytes(Path(path), format_params(values, sysid, compid).encode("utf-8"))
+
+
+def _parse_int(field: str, what: str, lo: int, hi: int) -> int:
+    try:
+        v = int(field)
+    except ValueError:
+        raise ValueError(f"{what} {field!r} is not an integer") from None
+    if not lo <= v <= hi:
+        raise ValueError(f"{what} {v} is outside [{lo}, {hi}]")
+    return v
+
+
+def _parse_line(line: str) -> tuple[int, int, str, float, int]:
+    fields = [f.strip() for f in line.split("\t")]
+    if len(fields) != 5:
+        raise ValueError(f"expected 5 tab-separated fields (sysid, compid, name, value, type), "
+                         f"got {len(fields)}")
+    s_sys, s_comp, name, s_value, s_type = fields
+    sysid = _parse_int(s_sys, "sysid", 0, 255)
+    compid = _parse_int(s_comp, "compid", 0, 255)
+    if not name:
+        raise ValueError("empty parameter name")
+    if len(name) > 16:
+        raise ValueError(f"parameter name {name!r} is longer than 16 characters")
+    ptype = _parse_int(s_type, "type", 0, 255)
+    if ptype not in PARAM_TYPES:
+        raise ValueError(f"unknown type {ptype} (MAV_PARAM_TYPE: 9 REAL32, 6 INT32)")
+    try:
+        value = float(s_value)
+    except ValueError:
+        raise ValueError(f"value {s_value!r} is not a number") from None
+    if not math.isfinite(value):
+        raise ValueError(f"value {s_value!r} is not a finite number")
+    if ptype in _FLOAT_TYPES:
+        return sysid, compid, name, value, ptype
+    if value != int(value):
+        raise ValueError(f"value {s_value!r} is not an integer but the type is "
+                         f"{PARAM_TYPES[ptype]}")
+    return sysid, compid, name, int(value), ptype
+
+
+def parse_entries(text: str, source: str = "<string>") -> list[ParamEntry]:
+    """Parse ``.params`` text; ``source`` names it in errors (``source:line: reason``)."""
+    out: list[ParamEntry] = []
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        try:
+            sysid, compid, name, value, ptype = _parse_line(raw.rstrip("\r\n"))
+        except ValueError as e:
+            raise ValueError(f"{source}:{lineno}: {e}") from None
+        out.append(ParamEntry(sysid, compid, name, value, ptype, lineno))
+    return out
+
+
+def read_entries(path: Path | str) -> list[ParamEntry]:
+    """Read every parameter line of a ``.params`` file (with ids, types and line numbers).
+    Raises OSError if it cannot be read, ValueError on a malformed line."""
+    data = Path(path).read_bytes()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        lineno = data[: e.start].count(b"\n") + 1
+        raise ValueError(f"{path}:{lineno}: not UTF-8 text") from None
+    return parse_entries(text, str(path))
+
+
+def read_params(path: Path | str) -> dict[str, float]:
+    """Read a ``.params`` file into ``{name: value}`` (int for integer types, float else).
+    Raises ValueError on a malformed line or a name given twice."""
+    out: dict[str, float] = {}
+    first: dict[str, int] = {}
+    for e in read_entries(path):
+        if e.name in out:
+            raise ValueError(f"{path}:{e.line}: parameter {e.name} given twice "
+                             f"(first on line {first[e.name]})")
+        out[e.name] = e.value
+        first[e.name] = e.line
+    return out

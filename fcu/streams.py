@@ -1,0 +1,155 @@
+"""Ground-station telemetry: which messages stream at what interval, and how they are built.
+
+Every stream runs on the firmware clock (the plant's clock in lockstep, the wall clock in
+real time), except HEARTBEAT, which is sent at 1 Hz of wall time so a ground station sees the
+vehicle even before the plant connects. Intervals are per link and settable with
+MAV_CMD_SET_MESSAGE_INTERVAL (interval in us; -1 disables; 0 restores the default).
+
+Frames: positions and attitudes are sent in NED/FRD as MAVLink defines them (fcu.frames).
+NAMED_VALUE_FLOAT carries m_hat [kg], rho [-], w_s [1/s] and v_s [1/s]. DEBUG_FLOAT_ARRAY named
+"maneuver" (off by default) carries one full telemetry row (groundstation.telemetry columns
+t..tau_z, t in data[0]) in float32, which ``gcs record`` asks for.
+"""
+
+from __future__ import annotations
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from fcu import frames
+
+M = mavlink
+HEARTBEAT = M.MAVLINK_MSG_ID_HEARTBEAT
+SYS_STATUS = M.MAVLINK_MSG_ID_SYS_STATUS
+ATTITUDE = M.MAVLINK_MSG_ID_ATTITUDE
+LOCAL_POSITION_NED = M.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+ATTITUDE_TARGET = M.MAVLINK_MSG_ID_ATTITUDE_TARGET
+POSITION_TARGET_LOCAL_NED = M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED
+NAMED_VALUE_FLOAT = M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT
+DEBUG_FLOAT_ARRAY = M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY
+
+#: Default intervals [s] per message id (0 = off unless requested).
+DEFAULT_INTERVALS: dict[int, float] = {
+    SYS_STATUS: 1.0,
+    ATTITUDE: 0.02,
+    LOCAL_POSITION_NED: 0.02,
+    ATTITUDE_TARGET: 0.05,
+    POSITION_TARGET_LOCAL_NED: 0.05,
+    NAMED_VALUE_FLOAT: 0.1,
+    DEBUG_FLOAT_ARRAY: 0.0,
+}
+STREAMABLE = set(DEFAULT_INTERVALS) | {HEARTBEAT}
+
+# PX4 custom modes (main mode << 16 | sub mode << 24): AUTO.MISSION while the maneuver runs,
+# AUTO.LOITER otherwise.
+PX4_AUTO = 4
+PX4_AUTO_LOITER = 3
+PX4_AUTO_MISSION = 4
+
+
+def px4_custom_mode(running: bool) -> int:
+    return (PX4_AUTO << 16) | ((PX4_AUTO_MISSION if running else PX4_AUTO_LOITER) << 24)
+
+
+class StreamSchedule:
+    """Per-link message intervals and due times on the firmware clock [s]."""
+
+    def __init__(self) -> None:
+        self.interval: dict[int, float] = dict(DEFAULT_INTERVALS)
+        self.next_due: dict[int, float] = {mid: 0.0 for mid in self.interval}
+
+    def set_interval(self, msg_id: int, interval_us: float) -> bool:
+        """Apply MAV_CMD_SET_MESSAGE_INTERVAL; False if the message cannot be streamed."""
+        if msg_id not in STREAMABLE or msg_id == HEARTBEAT:
+            return False
+        if interval_us == 0:
+            self.interval[msg_id] = DEFAULT_INTERVALS[msg_id]
+        elif interval_us < 0:
+            self.interval[msg_id] = 0.0
+        else:
+            self.interval[msg_id] = interval_us / 1e6
+        self.next_due[msg_id] = 0.0
+        return True
+
+    def due(self, now: float) -> list[int]:
+        """Message ids due at firmware time ``now``; reschedules them."""
+        out = []
+        for mid, iv in self.interval.items():
+            if iv > 0.0 and now >= self.next_due[mid]:
+                out.append(mid)
+                nd = self.next_due[mid] + iv
+                self.next_due[mid] = nd if nd > now else now + iv
+        return out
+
+    def reset_clock(self) -> None:
+        for mid in self.next_due:
+            self.next_due[mid] = 0.0
+
+
+def heartbeat(armed: bool, running: bool) -> M.MAVLink_heartbeat_message:
+    base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED \
+        | M.MAV_MODE_FLAG_STABILIZE_ENABLED | M.MAV_MODE_FLAG_AUTO_ENABLED
+    if armed:
+        base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+    state = M.MAV_STATE_ACTIVE if armed else M.MAV_STATE_STANDBY
+    return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
+                                       px4_custom_mode(running), state, 3)
+
+
+def build(mid: int, fw, time_boot_ms: int) -> list[M.MAVLink_message]:
+    """Messages for stream ``mid`` from the firmware's latest state (``fw`` is fcu.app.Firmware)."""
+    core = fw.core
+    m = core.meas
+    ev = core.ev if core.running else None
+    if mid == SYS_STATUS:
+        sensors = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                   | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+                   | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+                   | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL)
+        health = sensors if fw.plant_alive() else 0
+        drops = fw.dropped_total()
+        load = min(1000, fw.load_permille())
+        return [M.MAVLink_sys_status_message(
+            onboard_control_sensors_present=sensors, onboard_control_sensors_enabled=sensors,
+            onboard_control_sensors_health=health, load=load, voltage_battery=0,
+            current_battery=-1, battery_remaining=-1,
+            drop_rate_comm=min(10000, fw.drop_rate_permyriad()), errors_comm=min(65535, drops),
+            errors_count1=min(65535, core.c.missed), errors_count2=min(65535, core.c.duplicates),
+            errors_count3=min(65535, core.c.resets), errors_count4=fw.overruns & 0xFFFF)]
+    if m is None:
+        return []
+    if mid == ATTITUDE:
+        phi, theta, psi = frames.euler_enu_to_ned(*m.eta)
+        p, q, r = frames.flu_to_frd(m.omega)
+        return [M.MAVLink_attitude_message(time_boot_ms, phi, theta, psi, p, q, r)]
+    if mid == LOCAL_POSITION_NED:
+        x, y, z = frames.enu_to_ned(m.r)
+        vx, vy, vz = frames.enu_to_ned(m.v)
+        return [M.MAVLink_local_position_ned_message(time_boot_ms, x, y, z, vx, vy, vz)]
+    if ev is None:
+        return []
+    if mid == ATTITUDE_TARGET:
+        q = frames.quat_enu_flu_to_ned_frd(frames.quat_from_euler(ev.phi_d, ev.theta_d,
+                                                                  ev.psi_d))
+        tmax = core.cfg.limits.thrust_max
+        thrust = ev.u / tmax if tmax > 0 else 0.0
+        # body rates are not commanded by this message: ignore them (type_mask bits 0-2)
+        return [M.MAVLink_attitude_target_message(time_boot_ms, 0b00000111, list(q), 0.0, 0.0,
+                                                  0.0, thrust)]
+    if mid == POSITION_TARGET_LOCAL_NED:
+        x, y, z = frames.enu_to_ned(ev.r_d)
+        mask = 0b0000_1111_1111_1000  # position only
+        return [M.MAVLink_position_target_local_ned_message(
+            time_boot_ms, M.MAV_FRAME_LOCAL_NED, mask, x, y, z, 0, 0, 0, 0, 0, 0, 0, 0)]
+    if mid == NAMED_VALUE_FLOAT:
+        st = core.st
+        return [M.MAVLink_named_value_float_message(time_boot_ms, b"m_hat", 1.0 / st.k_hat),
+                M.MAVLink_named_value_float_message(time_boot_ms, b"rho", st.rho),
+                M.MAVLink_named_value_float_message(time_boot_ms, b"w_s", st.w_s),
+                M.MAVLink_named_value_float_message(time_boot_ms, b"v_s", ev.v_s)]
+    if mid == DEBUG_FLOAT_ARRAY:
+        row = fw.last_row
+        if row is None:
+            return []
+        data = list(row) + [0.0] * (58 - len(row))
+        return [M.MAVLink_debug_float_array_message(fw.last_row_usec, b"maneuver", 1, data)]
+    return []

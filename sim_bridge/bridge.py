@@ -1,0 +1,520 @@
+"""The plant as its own OS process: owns simulated time, talks MAVLink 2 over UDP to the firmware.
+
+Like PX4's SITL simulator (``simulator_mavlink``) and ArduPilot's JSON backend, the bridge holds
+the rigid-body model (2.1, sim_bridge.plant) and the vehicle's true parameters (the firmware
+never sees the mass), and exchanges one message pair per step with the firmware (fcu.wire):
+
+    plant -> firmware   ODOMETRY(time_usec, state)          every frame
+    firmware -> plant   HIL_ACTUATOR_CONTROLS(time_usec, u, tau, mode, flags)
+
+Simulated time is a frame counter: frame k carries ``time_usec = k * dt_us`` with
+``dt_us = round(1e6 / rate)`` [us] and the physical step ``dt = dt_us / 1e6`` [s], so time is
+exact integer microseconds and never drifts. Frame 0 is the scenario's initial state.
+
+Modes
+-----
+lockstep (default)
+    Send ODOMETRY for frame k, wait for the HIL_ACTUATOR_CONTROLS whose time_usec equals frame
+    k's; replies with any other time_usec are stale (counted, ignored). No reply within the
+    resend timeout [s wall] -> resend the same datagram (counted), forever. On the matching reply
+    integrate by dt if the firmware reports armed and auto, otherwise hold the state (a test
+    stand: the maneuver starts from the initial state), then k += 1 and send the next frame at
+    once. The run is fully determined by the reply sequence, however fast or slow the firmware.
+realtime
+    The plant free-runs on the wall clock (time.monotonic) at ``rate``: tick k is due at
+    ``t0 + k dt``; each tick integrates dt with the newest command received (same armed/auto
+    gating) and sends ODOMETRY. Deadlines are absolute (no drift); when behind the bridge
+    catches up without sleeping and counts overruns (a lag of more than 0.25 s re-anchors the
+    clock instead of flooding the firmware, counted as a resync).
+
+Nothing is sent before the firmware's first HEARTBEAT (any sysid); its sender address becomes the
+firmware. A HEARTBEAT from another address is a new firmware: the bridge switches to it and
+resends the current frame there (the plant is not reset). Once the firmware is known the bridge
+sends its own HEARTBEAT (MAV_TYPE_GENERIC, MAV_AUTOPILOT_INVALID) at 1 Hz wall. An actuator
+message whose LOCKSTEP flag disagrees with the bridge's mode is counted as a mismatch and used.
+Everything else arriving is ignored; garbage is dropped by UdpLink.
+
+Frames: the state is the plant's ENU/FLU 12-tuple; the wire is NED/FRD (fcu.wire converts).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import select
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from typing import TextIO
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from fcu.mavlink_link import Addr, UdpLink
+from fcu.wire import LOCKSTEP, actuator_from_message, odometry_from_state
+from sim_bridge.plant import PlantParams, State, rk4_step
+
+LOCKSTEP_MODE = "lockstep"
+REALTIME_MODE = "realtime"
+MODES = (LOCKSTEP_MODE, REALTIME_MODE)
+
+HEARTBEAT_PERIOD = 1.0  # [s wall] own HEARTBEAT to the firmware
+SILENCE_NOTICE = 5.0  # [s wall] between "no reply" notices
+MAX_WAIT_SLICE = 0.1  # [s wall] longest single select(), so a stop request is seen promptly
+RESYNC_LAG = 0.25  # [s wall] real-time lag beyond which the clock is re-anchored
+
+_ID_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+_ID_ACTUATORS = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
+_ZERO_TAU = (0.0, 0.0, 0.0)
+
+# (u [N], tau FLU [N m], armed, auto): what a bad or missing command means
+Command = tuple[float, tuple[float, float, float], bool, bool]
+IDLE: Command = (0.0, _ZERO_TAU, False, False)
+
+
+@dataclass
+class BridgeStats:
+    """Counters of one bridge run (all counts; times in seconds)."""
+
+    frames: int = 0  # completed steps (lockstep: answered frames; realtime: ticks)
+    sent: int = 0  # ODOMETRY datagrams sent, resends included
+    resends: int = 0  # lockstep: same frame sent again after the resend timeout
+    stale: int = 0  # actuator replies whose time_usec was not the awaited frame's
+    bad: int = 0  # actuator messages actuator_from_message could not use (-> idle)
+    mismatches: int = 0  # actuator messages whose LOCKSTEP flag disagreed with the mode
+    overruns: int = 0  # realtime: ticks started more than one period late
+    resyncs: int = 0  # realtime: clock re-anchored after a long stall
+    ignored: int = 0  # valid messages of other types, or actuators from a non-firmware address
+    switches: int = 0  # firmware address changes after the first
+
+
+class Bridge:
+    """The plant endpoint of the plant link.
+
+    ``params``: the true vehicle (m [kg], g [m/s^2], J [kg m^2]); ``initial``: the ENU/FLU state
+    of frame 0; ``rate`` [Hz]: frame rate (dt_us = round(1e6 / rate)); ``mode``: "lockstep" or
+    "realtime"; ``link``: a bound UdpLink (the bridge sends with explicit addresses only).
+    ``substeps``: RK4 sub-steps per frame; ``resend_timeout`` [s wall]: lockstep resend period;
+    ``quiet``: no notices on ``log``.
+
+    Drive it with :meth:`run` (until :meth:`stop`), or step by step in lockstep with
+    :meth:`wait_for_firmware` and :meth:`step_lockstep`.
+    """
+
+    def __init__(self, params: PlantParams, initial: State, rate: float, mode: str,
+                 link: UdpLink, *, substeps: int = 1, resend_timeout: float = 0.05,
+                 quiet: bool = False, log: TextIO | None = None) -> None:
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if not (math.isfinite(rate) and rate > 0.0):
+            raise ValueError(f"rate must be positive and finite, got {rate!r}")
+        dt_us = round(1e6 / rate)
+        if dt_us < 1:
+            raise ValueError(f"rate {rate!r} Hz gives a step below 1 us")
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps!r}")
+        if not (math.isfinite(resend_timeout) and resend_timeout > 0.0):
+            raise ValueError(f"resend_timeout must be positive, got {resend_timeout!r}")
+        if len(initial) != 12 or not all(math.isfinite(x) for x in initial):
+            raise ValueError("initial state must be 12 finite floats")
+        self.params = params
+        self.initial: State = tuple(float(x) for x in initial)
+        self.mode = mode
+        self.realtime = mode == REALTIME_MODE
+        self.link = link
+        self.substeps = int(substeps)
+        self.resend_timeout = float(resend_timeout)
+        self.quiet = quiet
+        self.log = log
+        self.dt_us: int = dt_us  # frame period [us]
+        self.dt: float = dt_us / 1e6  # physical step [s]
+        self.rate: float = 1e6 / dt_us  # effective frame rate [Hz]
+
+        self.state: State = self.initial  # ENU/FLU state of frame k
+        self.k: int = 0  # current frame; its time_usec = k * dt_us
+        self.reset_counter: int = 0
+        self.firmware: Addr | None = None
+        self.stats = BridgeStats()
+        self.command: Command = IDLE  # realtime: the newest command
+
+        self._stop = False
+        self._rlist = [link.fileno()]
+        self._frame: bytes | None = None  # the packed ODOMETRY of frame k, once sent
+        self._frame_k = -1
+        self._reply: Command | None = None  # lockstep: the matching reply, once received
+        self._sent_at = 0.0  # [s monotonic] last send of the current frame
+        self._heard_at = 0.0  # [s monotonic] last matching reply / usable command
+        self._noticed_at = 0.0  # [s monotonic] last silence notice
+        self._hb_due = 0.0  # [s monotonic] next own HEARTBEAT
+        self._hb_msg = mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_GENERIC, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+            mavlink.MAV_STATE_ACTIVE, 3)
+        self.started = time.monotonic()
+
+    # -- properties & control -------------------------------------------------------------
+    @property
+    def time_usec(self) -> int:
+        """Simulated time of the current frame [us]."""
+        return self.k * self.dt_us
+
+    @property
+    def sim_time(self) -> float:
+        """Simulated time of the current frame [s]."""
+        return self.k * self.dt
+
+    def stop(self) -> None:
+        """Ask :meth:`run` / the waits to return (safe from a signal handler)."""
+        self._stop = True
+
+    @property
+    def stopped(self) -> bool:
+        return self._stop
+
+    def summary(self) -> str:
+        """One line: frames, simulated seconds, counters, wall time."""
+        s = self.stats
+        wall = time.monotonic() - self.started
+        extra = ""
+        if self.realtime:
+            extra = f" overruns={s.overruns} resyncs={s.resyncs}"
+        return (f"sim-bridge: stopped ({self.mode}, {self.rate:g} Hz): frames={s.frames} "
+                f"sim={self.sim_time:.6f} s resends={s.resends} stale={s.stale} bad={s.bad} "
+                f"mismatches={s.mismatches}{extra} ignored={s.ignored} "
+                f"dropped={self.link.stats.rx_dropped} wall={wall:.3f} s")
+
+    def _notice(self, text: str) -> None:
+        if not self.quiet and self.log is not None:
+            print(f"sim-bridge: {text}", file=self.log, flush=True)
+
+    # -- sending ---------------------------------------------------------------------------
+    def _send_frame(self, now: float) -> None:
+        """Pack and send ODOMETRY for the current frame (remembered for resends)."""
+        msg = odometry_from_state(self.k * self.dt_us, self.state, self.reset_counter)
+        self._frame = self.link.pack(msg)
+        self._frame_k = self.k
+        self._reply = None
+        self.link.send_bytes(self._frame, self.firmware)
+        self.stats.sent += 1
+        self._sent_at = now
+
+    def _resend_frame(self, now: float) -> None:
+        if self._frame is not None:
+            self.link.send_bytes(self._frame, self.firmware)
+            self.stats.sent += 1
+        self._sent_at = now
+
+    def _heartbeat(self, now: float) -> None:
+        if self.firmware is not None:
+            self.link.send(self._hb_msg, self.firmware)
+        self._hb_due = now + HEARTBEAT_PERIOD
+
+    # -- receiving -------------------------------------------------------------------------
+    def _pump(self, now: float) -> None:
+        """Read and handle every waiting datagram (never blocks)."""
+        for msg, addr in self.link.recv(now):
+            mid = msg.get_msgId()  # (not .id: unknown-id messages report 0 there)
+            if mid == _ID_ACTUATORS:
+                if addr != self.firmware:
+                    self.stats.ignored += 1
+                    continue
+                if bool(msg.flags & LOCKSTEP) == self.realtime:
+                    self.stats.mismatches += 1
+                if self.realtime:
+                    cmd = actuator_from_message(msg)
+                    if cmd is None:
+                        self.stats.bad += 1
+                        cmd = IDLE
+                    self.command = cmd
+                    self._heard_at = now
+                elif self._reply is None and self._frame_k == self.k \
+                        and msg.time_usec == self.k * self.dt_us:
+                    cmd = actuator_from_message(msg)
+                    if cmd is None:
+                        self.stats.bad += 1
+                        cmd = IDLE
+                    self._reply = cmd
+                    self._heard_at = now
+                else:
+                    self.stats.stale += 1
+            elif mid == _ID_HEARTBEAT:
+                if addr != self.firmware:
+                    self._new_firmware(addr, now)
+            else:
+                self.stats.ignored += 1
+
+    def _new_firmware(self, addr: Addr, now: float) -> None:
+        first = self.firmware is None
+        self.firmware = addr
+        self._heard_at = now
+        self._noticed_at = now
+        if first:
+            self._notice(f"firmware at {addr[0]}:{addr[1]}")
+        else:
+            self.stats.switches += 1
+            self._notice(f"new firmware at {addr[0]}:{addr[1]} (frame {self.k})")
+            if self._frame is not None and not self.realtime:
+                self._resend_frame(now)
+        self._heartbeat(now)
+
+    def _wait(self, timeout: float) -> bool:
+        """select() on the socket for up to ``timeout`` [s]; True if readable."""
+        if timeout <= 0.0:
+            timeout = 0.0
+        elif timeout > MAX_WAIT_SLICE:
+            timeout = MAX_WAIT_SLICE
+        try:
+            r, _, _ = select.select(self._rlist, (), (), timeout)
+        except (InterruptedError, ValueError, OSError):
+            return False
+        return bool(r)
+
+    def wait_for_firmware(self, max_wait: float | None = None) -> bool:
+        """Wait for the first HEARTBEAT (sending nothing); in lockstep then send frame 0.
+
+        Returns True once the firmware is known, False on stop or after ``max_wait`` [s wall].
+        """
+        t_end = None if max_wait is None else time.monotonic() + max_wait
+        while self.firmware is None:
+            if self._stop:
+                return False
+            now = time.monotonic()
+            if t_end is not None and now >= t_end:
+                return False
+            wait = MAX_WAIT_SLICE if t_end is None else t_end - now
+            if self._wait(wait):
+                self._pump(time.monotonic())
+        if self._frame is None and not self.realtime:
+            self._send_frame(time.monotonic())
+        return True
+
+    def _check_silence(self, now: float) -> None:
+        if now - self._heard_at >= SILENCE_NOTICE and now - self._noticed_at >= SILENCE_NOTICE:
+            self._noticed_at = now
+            fw = self.firmware
+            where = f"{fw[0]}:{fw[1]}" if fw else "?"
+            what = ("resending frame " + str(self.k)) if not self.realtime else "holding command"
+            self._notice(f"no reply from firmware {where} for {now - self._heard_at:.0f} s "
+                         f"({what}, t={self.sim_time:.3f} s)")
+
+    # -- lockstep --------------------------------------------------------------------------
+    def step_lockstep(self, max_wait: float | None = None) -> bool:
+        """One lockstep frame: wait for the reply to frame k (resending as needed), integrate
+        (armed and auto) or hold, advance to k + 1 and send that frame.
+
+        Returns True when the frame advanced; False on stop or after ``max_wait`` [s wall]
+        (then the frame is still pending and a later call continues the wait).
+        """
+        if self.firmware is None or self._frame is None:
+            if not self.wait_for_firmware(max_wait):
+                return False
+        now = time.monotonic()
+        t_end = None if max_wait is None else now + max_wait
+        link_wait = self._wait
+        while self._reply is None:
+            if self._stop:
+                return False
+            if now >= self._hb_due:
+                self._heartbeat(now)
+            resend_at = self._sent_at + self.resend_timeout
+            if now >= resend_at:
+                self._resend_frame(now)
+                self.stats.resends += 1
+                resend_at = now + self.resend_timeout
+                if not self.quiet:
+                    self._check_silence(now)
+            if t_end is not None and now >= t_end:
+                self._pump(now)  # a reply may be waiting unread
+                if self._reply is None:
+                    return False
+                break
+            deadline = resend_at if resend_at < self._hb_due else self._hb_due
+            if t_end is not None and t_end < deadline:
+                deadline = t_end
+            if link_wait(deadline - now):
+                self._pump(time.monotonic())
+            now = time.monotonic()
+        u, tau, armed, auto = self._reply
+        if armed and auto:
+            self.state = rk4_step(self.state, u, tau, self.params, self.dt, self.substeps)
+        self.k += 1
+        self.stats.frames += 1
+        self._send_frame(now)
+        return True
+
+    # -- real time -------------------------------------------------------------------------
+    def _run_realtime(self, max_frames: int | None) -> None:
+        if not self.wait_for_firmware():
+            return
+        dt = self.dt
+        now = time.monotonic()
+        t0 = now - self.k * dt  # tick k is due at t0 + k dt
+        self._heard_at = now
+        self._send_frame(now)
+        while not self._stop:
+            if max_frames is not None and self.stats.frames >= max_frames:
+                return
+            deadline = t0 + (self.k + 1) * dt
+            while True:  # read commands until the tick is due
+                now = time.monotonic()
+                if now >= self._hb_due:
+                    self._heartbeat(now)
+                if now >= deadline or self._stop:
+                    break
+                if self._wait(min(deadline, self._hb_due) - now):
+                    self._pump(time.monotonic())
+            if self._stop:
+                return
+            self._pump(now)  # the newest command, even when running behind
+            lag = now - deadline
+            if lag > dt:
+                self.stats.overruns += 1
+                if lag > RESYNC_LAG:
+                    self.stats.resyncs += 1
+                    t0 += lag
+            if not self.quiet:
+                self._check_silence(now)
+            u, tau, armed, auto = self.command
+            if armed and auto:
+                self.state = rk4_step(self.state, u, tau, self.params, dt, self.substeps)
+            self.k += 1
+            self.stats.frames += 1
+            self._send_frame(now)
+
+    def run(self, max_frames: int | None = None) -> BridgeStats:
+        """Run until :meth:`stop` (or ``max_frames`` completed steps); returns the counters."""
+        if self.realtime:
+            self._run_realtime(max_frames)
+        else:
+            while not self._stop:
+                if max_frames is not None and self.stats.frames >= max_frames:
+                    break
+                self.step_lockstep()
+        return self.stats
+
+
+# -- command line ----------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    """argparse with single-line errors (exit 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: {message}\n")
+
+
+def _finite(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not math.isfinite(x):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return x
+
+
+def _positive(text: str) -> float:
+    x = _finite(text)
+    if x <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text!r}")
+    return x
+
+
+def _int_range(lo: int, hi: int):
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if not lo <= n <= hi:
+            raise argparse.ArgumentTypeError(f"must be in {lo}..{hi}, got {n}")
+        return n
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="sim-bridge", description="The quadrotor plant (2.1) as a MAVLink 2 UDP "
+                "simulator for the firmware (lockstep by default).")
+    p.add_argument("scenario", nargs="?", default="paper",
+                   help="built-in scenario name or TOML path (vehicle and initial state; "
+                        "default: paper)")
+    p.add_argument("--bind", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    p.add_argument("--port", type=_int_range(0, 65535), default=4560,
+                   help="UDP port to bind (default 4560)")
+    p.add_argument("--rate", type=_positive, default=None, metavar="HZ",
+                   help="frame rate [Hz] (default: the scenario's run.rate)")
+    p.add_argument("--realtime", action="store_true",
+                   help="free-run on the wall clock instead of lockstep")
+    p.add_argument("--substeps", type=_int_range(1, 10000), default=1, metavar="N",
+                   help="RK4 sub-steps per frame (default 1)")
+    p.add_argument("--mass", type=_positive, default=None, metavar="KG",
+                   help="vehicle mass [kg] (overrides the scenario)")
+    p.add_argument("--inertia", type=_positive, nargs=3, default=None,
+                   metavar=("JXX", "JYY", "JZZ"), help="diagonal inertia [kg m^2]")
+    p.add_argument("--pos", type=_finite, nargs=3, default=None, metavar=("X", "Y", "Z"),
+                   help="initial position [m] ENU (overrides the scenario)")
+    p.add_argument("--resend-timeout", type=_positive, default=0.05, metavar="S",
+                   help="lockstep: resend the frame after this many wall seconds (default 0.05)")
+    p.add_argument("--sysid", type=_int_range(1, 255), default=1, help="MAVLink system id")
+    p.add_argument("--compid", type=_int_range(1, 255), default=51,
+                   help="MAVLink component id (default 51)")
+    p.add_argument("--quiet", action="store_true", help="no notices on stderr (summary only)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line entry point (console script ``sim-bridge``); returns the exit code."""
+    from groundstation.scenario import ScenarioError, load_scenario
+
+    parser = build_parser()
+    try:
+        a = parser.parse_args(argv)
+    except SystemExit as e:  # bad option (one line already printed) or --help
+        return e.code if isinstance(e.code, int) else 2
+    err = sys.stderr
+    try:
+        sc = load_scenario(a.scenario)
+    except ScenarioError as e:
+        print(f"sim-bridge: {e}", file=err)
+        return 2
+    rate = a.rate if a.rate is not None else sc.rate
+    if round(1e6 / rate) < 1:
+        print(f"sim-bridge: argument --rate: {rate!r} Hz gives a step below 1 us", file=err)
+        return 2
+    plant = PlantParams(m=a.mass if a.mass is not None else sc.plant.m, g=sc.plant.g,
+                        J=tuple(a.inertia) if a.inertia is not None else sc.plant.J)
+    initial = sc.initial
+    if a.pos is not None:
+        initial = (*map(float, a.pos), *initial[3:])
+    try:
+        link = UdpLink(bind=(a.bind, a.port), sysid=a.sysid, compid=a.compid)
+    except (OSError, OverflowError, ValueError) as e:
+        reason = getattr(e, "strerror", None) or str(e)
+        print(f"sim-bridge: argument --bind/--port: cannot bind {a.bind}:{a.port}: {reason}",
+              file=err)
+        return 2
+    bridge = Bridge(plant, initial, rate, REALTIME_MODE if a.realtime else LOCKSTEP_MODE, link,
+                    substeps=a.substeps, resend_timeout=a.resend_timeout, quiet=a.quiet, log=err)
+
+    def on_signal(signum: int, frame: object) -> None:
+        bridge.stop()
+
+    previous = {}
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        try:
+            previous[sig] = signal.signal(sig, on_signal)
+        except ValueError:  # not the main thread: the caller stops the bridge itself
+            pass
+    host, port = link.address
+    bridge._notice(f"{sc.name}: m={plant.m:g} kg g={plant.g:g} m/s^2 J={plant.J}, "
+                   f"{bridge.mode} at {bridge.rate:g} Hz (dt {bridge.dt_us} us); listening on "
+                   f"{host}:{port}, waiting for the firmware's HEARTBEAT")
+    try:
+        bridge.run()
+    finally:
+        link.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    print(bridge.summary(), file=err, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
