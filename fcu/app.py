@@ -37,7 +37,7 @@ from fcu import streams, wire
 from fcu.firmware import FirmwareCore
 from fcu.mavlink_link import Addr, UdpLink
 from fcu.onboard_log import LogWriter
-from fcu.param_server import ParamServer
+from fcu.param_server import ParamServer, statustext_messages
 
 M = mavlink
 PEER_TIMEOUT_S = 10.0  # a ground station that says nothing for this long stops getting telemetry
@@ -80,6 +80,7 @@ class Firmware:
         self.plant_seen = -math.inf  # wall time of the last state
         self.fw_time = 0.0  # firmware clock [s]
         self.stop_requested = False
+        self._text_id = 0
         self.overruns = 0
         self.jitter_us = array("f")
         self._busy = 0.0
@@ -113,9 +114,10 @@ class Firmware:
     def statustext(self, text: str, severity: int = M.MAV_SEVERITY_WARNING) -> None:
         """Send a STATUSTEXT to every ground station (and echo it on stderr)."""
         print(f"fcu: {text}", file=sys.stderr)
-        msg = M.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0)
-        for link in self.gcs:
-            link.send_to_peers(msg)
+        self._text_id = self._text_id % 65535 + 1
+        for msg in statustext_messages(severity, text, self._text_id):
+            for link in self.gcs:
+                link.send_to_peers(msg)
 
     def _params_changed(self, values: dict[str, float]) -> None:
         self.core.set_params(values)
@@ -309,7 +311,7 @@ class Firmware:
             self._poll(timeout, now)
 
     def params_busy(self) -> bool:
-        return bool(getattr(self.params, "streaming", False))
+        return self.params.streaming()
 
     def _run_realtime(self) -> None:
         period = 1.0 / self.rate

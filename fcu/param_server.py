@@ -82,7 +82,7 @@ def f32_str(x: float) -> str:
     for digits in range(1, 10):
         s = f"{x:.{digits}g}"
         if f32(float(s)) == x:
-            return s
+            return repr(float(s)).removesuffix(".0") if "e" in s and abs(x) < 1e15 else s
     return repr(x)
 
 

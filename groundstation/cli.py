@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+from groundstation.client import ClientError
 from groundstation.scenario import ScenarioError, builtin_names, load_scenario
 
 EXIT_BAD_INPUT = 2
@@ -190,6 +191,10 @@ def build_parser() -> argparse.ArgumentParser:
     pp = sub.add_parser("params", help="print the parameter table")
     pp.add_argument("--markdown", action="store_true", help="as a Markdown table")
     pp.set_defaults(func=cmd_params)
+
+    from groundstation.commands import add_parsers
+
+    add_parsers(sub)
     return ap
 
 
@@ -201,6 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, UsageError) as e:
         print(f"gcs: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except ClientError as e:
+        print(f"gcs: error: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("gcs: interrupted", file=sys.stderr)
         return 130

@@ -1,0 +1,204 @@
+"""``gcs sitl``: the whole stack, as PX4 SITL runs it — firmware and plant as separate OS
+processes talking MAVLink over UDP on 127.0.0.1, driven by this ground station.
+
+Sequence: validate the scenario (nothing starts on bad input); start ``sim-bridge`` and ``fcu``
+(each in its own process group, stderr to DIR/sim-bridge.log and DIR/fcu.log); wait for the
+vehicle's heartbeat; upload the scenario through the parameter protocol, checking every echo;
+arm; start the maneuver; record the ground-station link into DIR/flight.tlog until the
+firmware's maneuver clock passes the duration; disarm; stop both processes; then write the same
+outputs as ``gcs simulate`` from the firmware's onboard log (every control step, exactly what
+the firmware computed), truncated at t = duration.
+
+Clean shutdown always: on success, on Ctrl-C, and when either process dies (then it says which
+and exits non-zero). No orphan processes, every port freed.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from fcu.onboard_log import read_log
+from groundstation.client import ClientError, VehicleClient
+from groundstation.scenario import Scenario
+
+MSG_DEBUG_FLOAT_ARRAY = 350
+
+
+class ProcessDied(RuntimeError):
+    """One of the stack's processes exited while the flight needed it."""
+
+
+@dataclass
+class Ports:
+    plant: int = 4560
+    gcs: int = 14550
+    api: int = 14540
+
+
+@dataclass
+class Child:
+    name: str
+    proc: subprocess.Popen
+    log: Path
+
+    def check(self) -> None:
+        code = self.proc.poll()
+        if code is not None:
+            tail = _tail(self.log)
+            raise ProcessDied(f"{self.name} exited with code {code}" + (f": {tail}" if tail
+                                                                         else ""))
+
+
+def _tail(path: Path, n: int = 1) -> str:
+    try:
+        lines = [ln for ln in path.read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    return " | ".join(lines[-n:])
+
+
+def _spawn(name: str, argv: list[str], log: Path) -> Child:
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    f = open(log, "wb")
+    try:
+        proc = subprocess.Popen([sys.executable, *argv], stdin=subprocess.DEVNULL,
+                                stdout=f, stderr=subprocess.STDOUT, env=env,
+                                start_new_session=True)
+    finally:
+        f.close()
+    return Child(name, proc, log)
+
+
+def stop_children(children: list[Child], grace: float = 5.0) -> None:
+    """SIGTERM every child's process group, wait, then SIGKILL what is left."""
+    for c in children:
+        if c.proc.poll() is None:
+            try:
+                os.killpg(c.proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + grace
+    for c in children:
+        try:
+            c.proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            try:
+                os.killpg(c.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            c.proc.wait()
+
+
+def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realtime: bool,
+        ports: Ports, progress=None, sysid: int = 1) -> dict:
+    """Fly the scenario through the SITL stack; returns the onboard rows and timing info.
+
+    Raises ProcessDied, ClientError or RuntimeError on failure, always after cleaning up.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix="fcu-", dir=out))
+    children: list[Child] = []
+    client: VehicleClient | None = None
+    tlog = open(out / "flight.tlog", "wb")
+    try:
+        bridge_args = ["-m", "sim_bridge.bridge", spec, "--port", str(ports.plant), "--rate",
+                       f"{rate:g}", "--quiet"] + (["--realtime"] if realtime else [])
+        children.append(_spawn("sim-bridge", bridge_args, out / "sim-bridge.log"))
+        fcu_args = ["-m", "fcu.app", "--mode", "realtime" if realtime else "lockstep", "--rate",
+                    f"{rate:g}", "--plant", f"127.0.0.1:{ports.plant}", "--gcs-port",
+                    str(ports.gcs), "--api-port", str(ports.api), "--sysid", str(sysid),
+                    "--params", str(work / "params.params"), "--log-dir", str(work / "logs")]
+        children.append(_spawn("fcu", fcu_args, out / "fcu.log"))
+
+        def alive() -> None:
+            for c in children:
+                c.check()
+
+        client = VehicleClient("127.0.0.1", ports.gcs, target_system=sysid, tlog=tlog)
+        deadline = time.monotonic() + 15.0
+        while True:
+            alive()
+            try:
+                client.wait_heartbeat(0.5)
+                break
+            except ClientError:
+                if time.monotonic() > deadline:
+                    raise ClientError("no heartbeat from the firmware within 15 s") from None
+
+        current = client.param_list()
+        refused = []
+        changed = 0
+        for name, value in sc.params.items():
+            if name in current and _same(current[name], value):
+                continue
+            ok, echoed, reason = client.param_set(name, value)
+            changed += 1
+            if not ok:
+                refused.append(f"{name}: {reason or f'echo {echoed!r}'}")
+        if refused:
+            raise ClientError("upload refused: " + "; ".join(refused))
+        client.set_message_interval(MSG_DEBUG_FLOAT_ARRAY, 20000)
+        alive()
+        if client.arm() != 0:
+            raise ClientError("arming refused: " + _last(client))
+        t_start = time.monotonic()
+        while True:
+            alive()
+            result = client.start()
+            if result == 0:
+                break
+            if time.monotonic() - t_start > 10.0:
+                raise ClientError("start refused: " + _last(client))
+            time.sleep(0.05)
+        t_flight = time.monotonic()
+        t_seen = 0.0
+        last_progress = -1.0
+        while t_seen < duration:
+            alive()
+            for m in client.recv(0.05):
+                if m.get_type() == "DEBUG_FLOAT_ARRAY" and m.name.rstrip("\0") == "maneuver":
+                    t_seen = max(t_seen, float(m.data[0]))
+            if progress is not None and t_seen - last_progress >= duration / 200:
+                progress(min(t_seen, duration), duration)
+                last_progress = t_seen
+            if time.monotonic() - t_flight > 60.0 + 20.0 * duration:
+                raise RuntimeError(f"the flight made no progress (maneuver t = {t_seen:g} s)")
+        wall = time.monotonic() - t_flight
+        if client.disarm() != 0:
+            raise ClientError("disarm refused: " + _last(client))
+        alive()
+        stop_children(children)
+        logs = sorted((work / "logs").glob("maneuver_*.bin"))
+        if not logs:
+            raise RuntimeError("the firmware wrote no onboard log")
+        rows, meta = read_log(logs[-1])
+        rows = [r for r in rows if r[0] <= duration + 1e-9]
+        return {"rows": rows, "wall": wall, "changed": changed, "meta": meta,
+                "statustexts": list(client.statustexts)}
+    finally:
+        stop_children(children)
+        if client is not None:
+            client.close()
+        tlog.close()
+        for p in sorted(work.rglob("*"), reverse=True):
+            p.unlink() if p.is_file() else p.rmdir()
+        work.rmdir()
+
+
+def _same(a: float, b: float) -> bool:
+    import struct
+
+    return struct.unpack("<f", struct.pack("<f", a)) == struct.unpack("<f", struct.pack("<f", b))
+
+
+def _last(client: VehicleClient) -> str:
+    return client.statustexts[-1] if client.statustexts else "no reason given"

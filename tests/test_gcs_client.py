@@ -1,0 +1,419 @@
+"""The ground station against the real firmware process (and the real plant bridge): parameters,
+arming, the maneuver, recording. Every program runs as its own OS process, as in the field.
+
+The gcs commands run through ``python -m groundstation.cli`` once groundstation.cli registers
+them (``add_parsers``), else through the test runner ``groundstation.commands._main_for_tests``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import io
+import math
+import os
+import socket
+import struct
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from fcu.params import BY_NAME, PARAMS
+from fcu.params_file import read_params, write_params
+from groundstation import telemetry
+from groundstation.client import (
+    ClientError,
+    VehicleClient,
+    decode_param_value,
+    f32,
+    format_value,
+    wire_value,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+PY = sys.executable
+ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
+_CLI = (ROOT / "groundstation" / "cli.py").read_text()
+if "add_parsers" in _CLI:
+    GCS = [PY, "-m", "groundstation.cli"]
+else:
+    GCS = [PY, "-c", "import sys; from groundstation.commands import _main_for_tests; "
+           "sys.exit(_main_for_tests(sys.argv[1:]))"]
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def free_port() -> int:
+    """A UDP port nobody is bound to right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def stop(proc: subprocess.Popen) -> None:
+    """Terminate, wait, kill if needed."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=3)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=3)
+
+
+@dataclass
+class Fw:
+    """A running firmware process."""
+
+    proc: subprocess.Popen
+    port: int
+    api_port: int
+    plant_port: int
+    dir: Path
+    stderr: Path
+
+    def gcs(self, *args: str, timeout: float = 20.0) -> subprocess.CompletedProcess:
+        """Run one gcs command against this firmware."""
+        return subprocess.run([*GCS, *args, "--connect", f"127.0.0.1:{self.port}"],
+                              capture_output=True, text=True, timeout=timeout, cwd=ROOT,
+                              env=_env())
+
+    def client(self, **kw) -> VehicleClient:
+        return VehicleClient("127.0.0.1", self.port, **kw)
+
+
+def start_fw(tmp: Path, plant_port: int | None = None) -> Fw:
+    """Start ``python -m fcu.app`` on free ports and wait until it has bound them."""
+    tmp.mkdir(parents=True, exist_ok=True)
+    port, api = free_port(), free_port()
+    plant = plant_port if plant_port is not None else free_port()
+    err = tmp / "fcu.stderr"
+    with open(err, "wb") as f:
+        proc = subprocess.Popen([PY, "-m", "fcu.app", "--gcs-port", str(port), "--api-port",
+                                 str(api), "--plant", f"127.0.0.1:{plant}", "--params",
+                                 str(tmp / "p.params"), "--log-dir", str(tmp / "logs")],
+                                stdout=subprocess.DEVNULL, stderr=f, cwd=ROOT, env=_env())
+    fw = Fw(proc, port, api, plant, tmp, err)
+    deadline = time.monotonic() + 10.0
+    while b"gcs 127.0.0.1:" not in err.read_bytes():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            stop(proc)
+            pytest.fail(f"the firmware did not come up: {err.read_text()}")
+        time.sleep(0.02)
+    return fw
+
+
+@pytest.fixture(scope="module")
+def fw(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fw]:
+    """A firmware with no plant (parameters and arming need none)."""
+    f = start_fw(tmp_path_factory.mktemp("fw"))
+    try:
+        yield f
+    finally:
+        stop(f.proc)
+
+
+def heartbeat(fw: Fw) -> object:
+    """The vehicle's current HEARTBEAT (asked for with MAV_CMD_REQUEST_MESSAGE)."""
+    with fw.client() as c:
+        c.command(512, 0.0, timeout=0.5)  # MAV_CMD_REQUEST_MESSAGE(HEARTBEAT)
+        c.recv(0.05)
+        return c.last_heartbeat or c.wait_heartbeat(3.0)
+
+
+def listed(out: str) -> dict[str, str]:
+    lines = out.splitlines()
+    assert lines[0].split() == ["NAME", "VALUE"]
+    return dict(line.split() for line in lines[1:])
+
+
+def get(fw: Fw, name: str) -> str:
+    r = fw.gcs("param", "get", name)
+    assert r.returncode == 0, r.stderr
+    n, v = r.stdout.split()
+    assert n == name
+    return v
+
+
+# -- parameters -----------------------------------------------------------------------------
+def test_param_list_shows_every_parameter_with_its_default(fw: Fw) -> None:
+    r = fw.gcs("param", "list")
+    assert r.returncode == 0, r.stderr
+    table = listed(r.stdout)
+    assert list(table) == [p.name for p in PARAMS]
+    for p in PARAMS:
+        v = float(table[p.name])
+        if p.kind == "i":
+            assert table[p.name] == str(int(p.default)), p.name
+        else:
+            assert f32(v) == f32(p.default), (p.name, table[p.name])
+
+    r = fw.gcs("param", "list", "--pattern", "man_c?")
+    assert r.returncode == 0, r.stderr
+    assert list(listed(r.stdout)) == ["MAN_C1", "MAN_C2", "MAN_C3", "MAN_C4"]
+
+
+def test_param_get_set_round_trip_and_refusal(fw: Fw) -> None:
+    assert get(fw, "MAN_C1") == "0.25"
+    r = fw.gcs("param", "set", "MAN_C1", "0.3")
+    assert (r.returncode, r.stdout.strip()) == (0, "MAN_C1 0.3"), r.stderr
+    assert get(fw, "MAN_C1") == "0.3"
+
+    r = fw.gcs("param", "set", "MAN_C1", "999")
+    assert r.returncode == 1
+    assert "gcs: error: MAN_C1 = 999 refused" in r.stderr
+    assert "outside" in r.stderr  # the firmware's STATUSTEXT reason
+    assert "stays 0.3" in r.stderr
+    assert get(fw, "MAN_C1") == "0.3"
+
+    r = fw.gcs("param", "set", "SPD_MODE", "0")  # INT32, bytewise on the wire
+    assert (r.returncode, r.stdout.strip()) == (0, "SPD_MODE 0"), r.stderr
+    assert get(fw, "SPD_MODE") == "0"
+
+    for name, value in (("MAN_C1", "0.25"), ("SPD_MODE", "1")):
+        assert fw.gcs("param", "set", name, value).returncode == 0
+
+
+def test_param_bad_input_is_exit_2_and_sends_nothing(fw: Fw) -> None:
+    for args, text in ((["get", "MAN_CX"], "unknown parameter 'MAN_CX'"),
+                       (["set", "NOPE", "1"], "unknown parameter 'NOPE'"),
+                       (["set", "MAN_C1", "abc"], "must be a number"),
+                       (["set", "MAN_C1", "nan"], "finite"),
+                       (["set", "SPD_MODE", "0.5"], "integer")):
+        r = fw.gcs("param", *args)
+        assert r.returncode == 2, (args, r.stderr)
+        assert r.stderr.startswith("gcs: error: ") and text in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_no_vehicle_is_exit_1() -> None:
+    r = subprocess.run([*GCS, "param", "get", "MAN_C1", "--connect",
+                        f"127.0.0.1:{free_port()}", "--timeout", "0.6"],
+                       capture_output=True, text=True, timeout=20, cwd=ROOT, env=_env())
+    assert r.returncode == 1
+    assert r.stderr.startswith("gcs: error: no PARAM_VALUE for MAN_C1"), r.stderr
+
+
+def test_param_save_load_round_trip(fw: Fw, tmp_path: Path) -> None:
+    saved = tmp_path / "vehicle.params"
+    r = fw.gcs("param", "save", str(saved))
+    assert r.returncode == 0, r.stderr
+    text = saved.read_text()
+    assert text.startswith("# Onboard parameters for Vehicle 1\n")
+    assert "1\t1\tSPD_MODE\t1\t6\n" in text and "1\t1\tMAN_C1\t0.25\t9\n" in text
+    values = read_params(saved)
+    assert values == {p.name: wire_value(p.name, p.default) for p in PARAMS}
+
+    for name, value in (("MAN_C2", "0.9"), ("SPD_MODE", "0"), ("PTH_X1_A", "1.5")):
+        assert fw.gcs("param", "set", name, value).returncode == 0
+    r = fw.gcs("param", "load", str(saved))
+    assert r.returncode == 0, r.stderr
+    assert "loaded 3 parameters (82 unchanged)" in r.stdout
+    assert [get(fw, n) for n in ("MAN_C2", "SPD_MODE", "PTH_X1_A")] == ["0.8", "1", "1"]
+
+    bad = dict(values, MAN_C1=999.0, MAN_C3=0.7)
+    write_params(tmp_path / "bad.params", bad)
+    r = fw.gcs("param", "load", str(tmp_path / "bad.params"))
+    assert r.returncode == 1
+    assert "refused MAN_C1 = 999" in r.stderr and "outside" in r.stderr
+    assert "loaded 1 parameters (83 unchanged, 1 refused)" in r.stdout
+    assert get(fw, "MAN_C1") == "0.25" and get(fw, "MAN_C3") == "0.7"
+    assert fw.gcs("param", "set", "MAN_C3", "0.6").returncode == 0
+
+    (tmp_path / "broken.params").write_text("1\t1\tMAN_C1\n")
+    r = fw.gcs("param", "load", str(tmp_path / "broken.params"))
+    assert r.returncode == 2 and "broken.params:1:" in r.stderr
+
+
+def test_upload_paper(fw: Fw) -> None:
+    r = fw.gcs("upload", "paper")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == f"uploaded 0 parameters ({len(PARAMS)} unchanged)"
+
+    assert fw.gcs("param", "set", "MAN_C1", "0.3").returncode == 0
+    r = fw.gcs("upload", "paper")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == f"uploaded 1 parameters ({len(PARAMS) - 1} unchanged)"
+    assert get(fw, "MAN_C1") == "0.25"
+
+    r = fw.gcs("upload", "no-such-scenario")
+    assert r.returncode == 2 and "no-such-scenario" in r.stderr
+
+
+def test_client_api(fw: Fw) -> None:
+    tlog = io.BytesIO()
+    with fw.client(tlog=tlog) as c:
+        values = c.param_list(3.0)
+        assert list(values) == [p.name for p in PARAMS]
+        assert isinstance(values["SPD_MODE"], int)
+        assert c.param_get("LIM_TILT") == f32(BY_NAME["LIM_TILT"].default)
+        assert c.param_set("MAN_C4", 0.45) == (True, f32(0.45), None)
+        ok, echoed, reason = c.param_set("LIM_KHAT_MIN", 30.0)  # above LIM_KHAT_MAX (20)
+        assert not ok and echoed == f32(0.02) and "LIM_KHAT_MIN" in (reason or "")
+        assert c.statustexts and "LIM_KHAT_MIN" in c.statustexts[-1]
+        assert c.param_set("MAN_C4", 0.4)[0]
+        with pytest.raises(ClientError, match="unknown parameter"):
+            c.param_set("NOT_A_PARAM", 1.0)
+        assert c.set_message_interval(32, 50_000) == 0  # LOCAL_POSITION_NED: ACCEPTED
+        assert c.set_message_interval(33, 50_000) != 0  # not streamed
+    # .tlog: 8-byte big-endian microseconds, then the raw frame
+    data = tlog.getvalue()
+    (usec,) = struct.unpack(">Q", data[:8])
+    assert abs(usec / 1e6 - time.time()) < 60
+    assert data[8] == 0xFD  # MAVLink 2 magic
+    assert decode_param_value(struct.unpack("<f", struct.pack("<i", 7))[0], 6) == 7
+    assert format_value(f32(20.0)) == "20" and format_value(f32(0.1)) == "0.1"
+
+
+def test_param_list_rerequests_missing_indices() -> None:
+    """A vehicle whose list stream loses every third PARAM_VALUE: the client fills the gaps
+    with PARAM_REQUEST_READ by index (as the parameter protocol recommends)."""
+    import threading
+
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from fcu.mavlink_link import UdpLink
+
+    vehicle = UdpLink(("127.0.0.1", 0), sysid=1, compid=1)
+    names = [f"P{i}" for i in range(30)]
+    reads: list[int] = []
+    done = threading.Event()
+
+    def value(i: int) -> mavlink.MAVLink_param_value_message:
+        return mavlink.MAVLink_param_value_message(names[i].encode(), float(i), 9, len(names), i)
+
+    def serve() -> None:
+        import select
+
+        while not done.is_set():
+            select.select([vehicle.sock], [], [], 0.02)
+            for msg, addr in vehicle.recv():
+                if msg.get_type() == "PARAM_REQUEST_LIST":
+                    for i in range(len(names)):
+                        if i % 3:
+                            vehicle.send(value(i), addr)
+                elif msg.get_type() == "PARAM_REQUEST_READ":
+                    reads.append(msg.param_index)
+                    vehicle.send(value(msg.param_index), addr)
+
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+    try:
+        with VehicleClient("127.0.0.1", vehicle.address[1]) as c:
+            got = c.param_list(3.0)
+    finally:
+        done.set()
+        th.join(2)
+        vehicle.close()
+    assert got == {n: float(i) for i, n in enumerate(names)}
+    assert sorted(reads) == list(range(0, len(names), 3))
+
+
+def test_arm_start_without_plant_stop(fw: Fw) -> None:
+    r = fw.gcs("arm")
+    assert (r.returncode, r.stdout.strip()) == (0, "arm: ACCEPTED (armed)"), r.stderr
+    assert heartbeat(fw).base_mode & ARMED
+
+    r = fw.gcs("start")
+    assert r.returncode == 1
+    assert "start: TEMPORARILY_REJECTED" in r.stdout and "no state from the plant" in r.stdout
+
+    r = fw.gcs("stop")
+    assert r.returncode == 0 and r.stdout.startswith("stop: ACCEPTED"), r.stdout + r.stderr
+    assert not heartbeat(fw).base_mode & ARMED
+
+
+# -- with the plant -------------------------------------------------------------------------
+@pytest.fixture
+def flying(tmp_path: Path) -> Iterator[Fw]:
+    """A firmware in lockstep with the plant bridge (skipped if the bridge does not work)."""
+    if importlib.util.find_spec("sim_bridge.bridge") is None:
+        pytest.skip("sim_bridge/bridge.py does not exist yet")
+    plant_port = free_port()
+    berr = tmp_path / "bridge.stderr"
+    with open(berr, "wb") as f:
+        bridge = subprocess.Popen([PY, "-m", "sim_bridge.bridge", "paper", "--port",
+                                   str(plant_port), "--quiet"], stdout=subprocess.DEVNULL,
+                                  stderr=f, cwd=ROOT, env=_env())
+    f_w: Fw | None = None
+    try:
+        time.sleep(0.3)
+        if bridge.poll() is not None:
+            pytest.skip(f"sim_bridge.bridge exited with {bridge.returncode}: "
+                        f"{berr.read_text()[-500:]}")
+        f_w = start_fw(tmp_path / "fw", plant_port)
+        with f_w.client() as c:  # the plant's states reach the firmware: it streams positions
+            end = time.monotonic() + 5.0
+            while time.monotonic() < end:
+                if any(m.get_type() == "LOCAL_POSITION_NED" for m in c.recv(0.1)):
+                    break
+            else:
+                pytest.skip("no plant state reached the firmware within 5 s (bridge stderr: "
+                            f"{berr.read_text()[-300:]!r}; fcu stderr: "
+                            f"{f_w.stderr.read_text()[-300:]!r})")
+        yield f_w
+    finally:
+        if f_w is not None:
+            stop(f_w.proc)
+        stop(bridge)
+
+
+def test_arm_start_record_stop_with_the_plant(flying: Fw, tmp_path: Path) -> None:
+    fw = flying
+    assert fw.gcs("arm").returncode == 0
+    out = tmp_path / "rec"
+    rec = subprocess.Popen([*GCS, "record", "--out", str(out), "--duration", "1.5", "--rate",
+                            "100", "--connect", f"127.0.0.1:{fw.port}"], stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True, cwd=ROOT, env=_env())
+    try:
+        line = rec.stderr.readline()  # printed once the stream is set up
+        assert line.startswith("gcs: recording at 100 Hz"), line + rec.stderr.read()
+        r = fw.gcs("start")
+        assert (r.returncode, r.stdout.strip()) == (0, "start: ACCEPTED (maneuver started)"), \
+            r.stdout + r.stderr
+        stdout, stderr = rec.communicate(timeout=15)
+    finally:
+        stop(rec)
+    assert rec.returncode == 0, stdout + stderr
+    assert stdout.startswith("recorded ")
+
+    cols = telemetry.read_csv(out / "telemetry.csv")  # checks the header is COLUMNS
+    assert list(cols) == list(telemetry.COLUMNS)
+    t = cols["t"]
+    assert len(t) >= 10
+    assert all(b > a for a, b in zip(t, t[1:]))
+    assert len(t) >= 0.8 * 100 * (t[-1] - t[0])  # 100 rows per simulated second
+    assert t[0] < 0.05  # recording started before the maneuver did
+    assert math.dist((cols["x"][0], cols["y"][0], cols["z"][0]), (0.0, 0.0, 0.5)) < 0.02
+    assert all(math.isfinite(cols[c][i]) for c in cols for i in range(len(t)))
+
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(out / "flight.tlog"))
+    types: dict[str, int] = {}
+    while (m := log.recv_match()) is not None:
+        types[m.get_type()] = types.get(m.get_type(), 0) + 1
+    log.close()
+    assert types.get("DEBUG_FLOAT_ARRAY", 0) >= len(t)
+    assert types.get("HEARTBEAT", 0) >= 1 and types.get("LOCAL_POSITION_NED", 0) >= 1
+
+    r = fw.gcs("stop")
+    assert r.returncode == 0 and r.stdout.startswith("stop: ACCEPTED"), r.stdout + r.stderr
+    assert "maneuver stopped" in r.stdout
+    assert not heartbeat(fw).base_mode & ARMED
+
+
+def test_record_without_a_maneuver_writes_the_tlog_and_fails(flying: Fw, tmp_path: Path) -> None:
+    out = tmp_path / "idle"
+    r = flying.gcs("record", "--out", str(out), "--duration", "0.5")
+    assert r.returncode == 1
+    assert "gcs: warning: no maneuver telemetry received" in r.stderr
+    assert (out / "flight.tlog").stat().st_size > 0 and not (out / "telemetry.csv").exists()

@@ -1,0 +1,173 @@
+"""gcs sitl: the stack as separate processes in lockstep over UDP, end to end.
+
+Lockstep determinism (byte-identical CSV), agreement with gcs simulate to float32 precision,
+and clean shutdown: on success, on Ctrl-C and when a process of the stack dies.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from groundstation.telemetry import COLUMNS, read_csv
+from tests.conftest import ROOT, run_gcs
+
+
+def free_ports(n: int) -> list[int]:
+    socks = []
+    for _ in range(n):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        socks.append(s)
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    return ports
+
+
+def port_args(ports: list[int]) -> list[str]:
+    return ["--plant-port", str(ports[0]), "--gcs-port", str(ports[1]), "--api-port",
+            str(ports[2])]
+
+
+def assert_ports_free(ports: list[int]) -> None:
+    for p in ports:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.bind(("127.0.0.1", p))
+        finally:
+            s.close()
+
+
+def stack_pids(ports: list[int]) -> list[int]:
+    """PIDs of fcu/sim-bridge processes started with these ports (none must outlive gcs sitl)."""
+    pids = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/cmdline", "rb") as f:
+                args = f.read().replace(b"\0", b" ").decode(errors="replace")
+            with open(f"/proc/{d}/stat") as f:
+                if f.read().rsplit(")", 1)[1].split()[0] == "Z":
+                    continue  # a zombie holds no port and runs nothing
+        except OSError:
+            continue
+        if ("fcu.app" in args or "sim_bridge.bridge" in args) and any(
+                f" {p} " in args + " " or f":{p} " in args + " " for p in ports):
+            pids.append(int(d))
+    return pids
+
+
+def test_sitl_lockstep_deterministic_and_matches_simulate(tmp_path):
+    ports = free_ports(3)
+    runs = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        r = run_gcs("sitl", "paper", "--out", str(out), "--duration", "6", *port_args(ports),
+                    timeout=120)
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert "real-time factor" in r.stdout
+        for f in ("telemetry.csv", "fig3.png", "fig4.png", "fig5.png", "fig6.png",
+                  "summary.json", "flight.tlog"):
+            assert (out / f).stat().st_size > 0, f
+        runs.append(out)
+        assert stack_pids(ports) == []
+        assert_ports_free(ports)
+    a = (runs[0] / "telemetry.csv").read_bytes()
+    assert a == (runs[1] / "telemetry.csv").read_bytes(), "lockstep runs differ"
+
+    sim = tmp_path / "sim"
+    r = run_gcs("simulate", "paper", "--out", str(sim), "--duration", "6")
+    assert r.returncode == 0, r.stderr
+    s_cols = read_csv(sim / "telemetry.csv")
+    l_cols = read_csv(runs[0] / "telemetry.csv")
+    assert l_cols["t"] == s_cols["t"]  # same frames, same clock
+    for c in COLUMNS:
+        d = np.max(np.abs(np.array(l_cols[c]) - np.array(s_cols[c])))
+        # float32 wire fields (positions to ~1e-7 relative) and float32 parameters
+        assert d < 2e-5, f"{c}: sitl and simulate differ by {d}"
+
+    # the tlog is readable by pymavlink (what mavlogdump uses)
+    from pymavlink import mavutil
+
+    mlog = mavutil.mavlink_connection(str(runs[0] / "flight.tlog"))
+    types = set()
+    while True:
+        m = mlog.recv_match()
+        if m is None:
+            break
+        types.add(m.get_type())
+    assert {"HEARTBEAT", "PARAM_VALUE", "COMMAND_ACK", "LOCAL_POSITION_NED"} <= types
+
+
+def _start_sitl(tmp_path, ports, duration="60"):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "groundstation.cli", "sitl", "paper", "--out",
+                          str(out), "--duration", duration, *port_args(ports)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        log = out / "fcu.log"
+        if log.exists() and "maneuver started" in log.read_text():
+            return p, out
+        if p.poll() is not None:
+            pytest.fail(f"gcs sitl ended early: {p.communicate()}")
+        time.sleep(0.1)
+    p.kill()
+    pytest.fail("the maneuver never started")
+
+
+@pytest.mark.parametrize("victim", ["sim_bridge.bridge", "fcu.app"])
+def test_sitl_reports_a_dead_process_and_cleans_up(tmp_path, victim):
+    ports = free_ports(3)
+    p, _ = _start_sitl(tmp_path, ports)
+    try:
+        pids = [pid for pid in stack_pids(ports)
+                if victim in open(f"/proc/{pid}/cmdline").read().replace("\0", " ")]
+        assert pids
+        os.kill(pids[0], signal.SIGKILL)
+        out, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 1, err
+    name = "sim-bridge" if victim.startswith("sim") else "fcu"
+    assert f"{name} exited" in err
+    time.sleep(0.2)
+    assert stack_pids(ports) == []
+    assert_ports_free(ports)
+
+
+def test_sitl_ctrl_c_stops_everything(tmp_path):
+    ports = free_ports(3)
+    p, _ = _start_sitl(tmp_path, ports)
+    try:
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, err
+    assert "interrupted" in err
+    time.sleep(0.2)
+    assert stack_pids(ports) == []
+    assert_ports_free(ports)
+
+
+def test_sitl_bad_scenario_starts_nothing(tmp_path):
+    ports = free_ports(3)
+    out = tmp_path / "out"
+    r = run_gcs("sitl", "no-such", "--out", str(out), *port_args(ports))
+    assert r.returncode == 2 and "no-such" in r.stderr
+    assert not out.exists()
+    assert stack_pids(ports) == []
