@@ -187,6 +187,25 @@ class Firmware:
             self._open_log()
             self.statustext("maneuver started", M.MAV_SEVERITY_INFO)
             return self._ack(link, addr, cmd, ok, msg)
+        if cmd == M.MAV_CMD_DO_PAUSE_CONTINUE:
+            pause = msg.param1 < 0.5
+            reason = self.core.pause() if pause else self.core.resume()
+            if reason:
+                self.statustext(reason)
+                return self._ack(link, addr, cmd, denied, msg)
+            self.statustext("paused: holding on the path" if pause else "continuing",
+                            M.MAV_SEVERITY_INFO)
+            return self._ack(link, addr, cmd, ok, msg)
+        if cmd == M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
+            if int(msg.param1) != 1:
+                self.statustext("only reboot (param1 = 1) is supported")
+                return self._ack(link, addr, cmd, M.MAV_RESULT_UNSUPPORTED, msg)
+            if self.core.armed:
+                self.statustext("reboot refused: disarm first")
+                return self._ack(link, addr, cmd, denied, msg)
+            self._ack(link, addr, cmd, ok, msg)
+            self.reboot()
+            return None
         if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             good = self.sched[id(link)].set_interval(int(msg.param1), msg.param2)
             return self._ack(link, addr, cmd, ok if good else denied, msg)
@@ -199,6 +218,18 @@ class Firmware:
                 link.send(m, addr)
             return None
         return self._ack(link, addr, cmd, M.MAV_RESULT_UNSUPPORTED, msg)
+
+    def reboot(self) -> None:
+        """Restart the firmware in place: re-read the persisted parameters, reset the core."""
+        self.statustext("rebooting: parameters re-read from storage", M.MAV_SEVERITY_INFO)
+        self._close_log()
+        self.params = ParamServer(self.params.store_path, self.sysid, 1, send=self._send_to,
+                                  on_change=self._params_changed)
+        self.params.locked = self._param_locked
+        self.core = FirmwareCore(self.params.values, self.rate, log_row=self._log_row,
+                                 notify=self.statustext)
+        for sched in self.sched.values():
+            sched.reset_clock()
 
     def _one_shot(self, mid: int) -> list[M.MAVLink_message]:
         if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from fcu import params as ptable
 from fcu.control import (
@@ -28,6 +28,7 @@ from fcu.control import (
     initial_state,
 )
 from fcu.control.outer_loop import SAT_ASIN, SAT_FZ, SAT_KHAT, SAT_THETA, SAT_THRUST, SAT_TILT
+from fcu.control.profiles import SpeedScale
 
 ZERO_TAU = (0.0, 0.0, 0.0)
 SAT_NAMES = {SAT_FZ: "fz", SAT_TILT: "tilt", SAT_THRUST: "thrust", SAT_KHAT: "k_hat",
@@ -56,7 +57,9 @@ class FirmwareCore:
         self.values = ptable.defaults()
         if values:
             self.values.update(values)
-        self.cfg: ControllerConfig = ptable.controller_config(self.values)
+        self.scale: SpeedScale | None = None  # pause/continue ramps of v_s
+        self.paused = False
+        self.cfg: ControllerConfig = self._build_config()
         self.expected_dt_us = int(round(1e6 / rate_hz))
         self.log_row = log_row
         self.notify = notify or (lambda text: None)
@@ -72,10 +75,40 @@ class FirmwareCore:
         self.c = FrameCounters()
 
     # -- parameters and commands ----------------------------------------------------------
+    def _build_config(self) -> ControllerConfig:
+        cfg = ptable.controller_config(self.values)
+        return replace(cfg, scale=self.scale) if self.scale is not None else cfg
+
     def set_params(self, values: dict[str, float]) -> None:
         """Take a new full parameter set (already validated); applies from the next step."""
         self.values = dict(values)
-        self.cfg = ptable.controller_config(self.values)
+        self.cfg = self._build_config()
+
+    def _ramp_to(self, k_to: float) -> None:
+        t = self.t
+        k_now = self.scale.eval(t)[0] if self.scale is not None else 1.0
+        self.scale = SpeedScale(t, k_now, k_to, self.values["SPD_RAMP_T"])
+        self.cfg = self._build_config()
+
+    def pause(self) -> str | None:
+        """Bring v_s smoothly to zero over SPD_RAMP_T: the vehicle holds on the path."""
+        if not self.running:
+            return "pause refused: the maneuver is not running"
+        if self.paused:
+            return "pause refused: already paused"
+        self._ramp_to(0.0)
+        self.paused = True
+        return None
+
+    def resume(self) -> str | None:
+        """Bring v_s smoothly back over SPD_RAMP_T after a pause."""
+        if not self.running:
+            return "continue refused: the maneuver is not running"
+        if not self.paused:
+            return "continue refused: not paused"
+        self._ramp_to(1.0)
+        self.paused = False
+        return None
 
     def arm(self) -> str | None:
         """Arm; returns a refusal reason or None."""
@@ -101,12 +134,17 @@ class FirmwareCore:
             return f"start refused: {problem}"
         self.running = True
         self._start_pending = True
+        self.paused = False
+        if self.scale is not None:
+            self.scale = None
+            self.cfg = self._build_config()
         return None
 
     def stop(self) -> None:
         """End the maneuver; outputs go to zero and the plant is held."""
         self.running = False
         self._start_pending = False
+        self.paused = False
         self.reply = (0.0, ZERO_TAU)
 
     @property

@@ -134,6 +134,8 @@ def _core_rows() -> list[ParamDef]:
           "phase of the speed profile"),
         P("SPD_BIAS", "m/s|1/s", 0.0, -1e3, 1e3, "speed.bias",
           "constant part of the speed profile"),
+        P("SPD_RAMP_T", "s", 2.0, 0.0, 600.0, "speed.ramp_time",
+          "time over which pause and continue (and a mission's start) ramp v_s"),
         # Yaw reference psi_d(t) = bias + amp * cos(omega t + phase)
         P("YAW_AMP", "rad", 0.1, -10.0, 10.0, "yaw.amp",
           "amplitude of the yaw reference bias + amp cos(omega t + phase)"),

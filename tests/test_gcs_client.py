@@ -7,17 +7,12 @@ them (``add_parsers``), else through the test runner ``groundstation.commands._m
 
 from __future__ import annotations
 
-import importlib.util
 import io
 import math
-import os
-import socket
 import struct
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -33,82 +28,10 @@ from groundstation.client import (
     format_value,
     wire_value,
 )
+from tests.stack import GCS, ROOT, Fw, env, flying_stack, free_port, start_fw, stop
 
-ROOT = Path(__file__).resolve().parent.parent
-PY = sys.executable
 ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
-_CLI = (ROOT / "groundstation" / "cli.py").read_text()
-if "add_parsers" in _CLI:
-    GCS = [PY, "-m", "groundstation.cli"]
-else:
-    GCS = [PY, "-c", "import sys; from groundstation.commands import _main_for_tests; "
-           "sys.exit(_main_for_tests(sys.argv[1:]))"]
 
-
-def _env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    return env
-
-
-def free_port() -> int:
-    """A UDP port nobody is bound to right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def stop(proc: subprocess.Popen) -> None:
-    """Terminate, wait, kill if needed."""
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(timeout=3)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=3)
-
-
-@dataclass
-class Fw:
-    """A running firmware process."""
-
-    proc: subprocess.Popen
-    port: int
-    api_port: int
-    plant_port: int
-    dir: Path
-    stderr: Path
-
-    def gcs(self, *args: str, timeout: float = 20.0) -> subprocess.CompletedProcess:
-        """Run one gcs command against this firmware."""
-        return subprocess.run([*GCS, *args, "--connect", f"127.0.0.1:{self.port}"],
-                              capture_output=True, text=True, timeout=timeout, cwd=ROOT,
-                              env=_env())
-
-    def client(self, **kw) -> VehicleClient:
-        return VehicleClient("127.0.0.1", self.port, **kw)
-
-
-def start_fw(tmp: Path, plant_port: int | None = None) -> Fw:
-    """Start ``python -m fcu.app`` on free ports and wait until it has bound them."""
-    tmp.mkdir(parents=True, exist_ok=True)
-    port, api = free_port(), free_port()
-    plant = plant_port if plant_port is not None else free_port()
-    err = tmp / "fcu.stderr"
-    with open(err, "wb") as f:
-        proc = subprocess.Popen([PY, "-m", "fcu.app", "--gcs-port", str(port), "--api-port",
-                                 str(api), "--plant", f"127.0.0.1:{plant}", "--params",
-                                 str(tmp / "p.params"), "--log-dir", str(tmp / "logs")],
-                                stdout=subprocess.DEVNULL, stderr=f, cwd=ROOT, env=_env())
-    fw = Fw(proc, port, api, plant, tmp, err)
-    deadline = time.monotonic() + 10.0
-    while b"gcs 127.0.0.1:" not in err.read_bytes():
-        if proc.poll() is not None or time.monotonic() > deadline:
-            stop(proc)
-            pytest.fail(f"the firmware did not come up: {err.read_text()}")
-        time.sleep(0.02)
-    return fw
 
 
 @pytest.fixture(scope="module")
@@ -197,7 +120,7 @@ def test_param_bad_input_is_exit_2_and_sends_nothing(fw: Fw) -> None:
 def test_no_vehicle_is_exit_1() -> None:
     r = subprocess.run([*GCS, "param", "get", "MAN_C1", "--connect",
                         f"127.0.0.1:{free_port()}", "--timeout", "0.6"],
-                       capture_output=True, text=True, timeout=20, cwd=ROOT, env=_env())
+                       capture_output=True, text=True, timeout=20, cwd=ROOT, env=env())
     assert r.returncode == 1
     assert r.stderr.startswith("gcs: error: no PARAM_VALUE for MAN_C1"), r.stderr
 
@@ -216,7 +139,7 @@ def test_param_save_load_round_trip(fw: Fw, tmp_path: Path) -> None:
         assert fw.gcs("param", "set", name, value).returncode == 0
     r = fw.gcs("param", "load", str(saved))
     assert r.returncode == 0, r.stderr
-    assert "loaded 3 parameters (82 unchanged)" in r.stdout
+    assert f"loaded 3 parameters ({len(PARAMS) - 3} unchanged)" in r.stdout
     assert [get(fw, n) for n in ("MAN_C2", "SPD_MODE", "PTH_X1_A")] == ["0.8", "1", "1"]
 
     bad = dict(values, MAN_C1=999.0, MAN_C3=0.7)
@@ -224,7 +147,7 @@ def test_param_save_load_round_trip(fw: Fw, tmp_path: Path) -> None:
     r = fw.gcs("param", "load", str(tmp_path / "bad.params"))
     assert r.returncode == 1
     assert "refused MAN_C1 = 999" in r.stderr and "outside" in r.stderr
-    assert "loaded 1 parameters (83 unchanged, 1 refused)" in r.stdout
+    assert f"loaded 1 parameters ({len(PARAMS) - 2} unchanged, 1 refused)" in r.stdout
     assert get(fw, "MAN_C1") == "0.25" and get(fw, "MAN_C3") == "0.7"
     assert fw.gcs("param", "set", "MAN_C3", "0.6").returncode == 0
 
@@ -334,36 +257,9 @@ def test_arm_start_without_plant_stop(fw: Fw) -> None:
 # -- with the plant -------------------------------------------------------------------------
 @pytest.fixture
 def flying(tmp_path: Path) -> Iterator[Fw]:
-    """A firmware in lockstep with the plant bridge (skipped if the bridge does not work)."""
-    if importlib.util.find_spec("sim_bridge.bridge") is None:
-        pytest.skip("sim_bridge/bridge.py does not exist yet")
-    plant_port = free_port()
-    berr = tmp_path / "bridge.stderr"
-    with open(berr, "wb") as f:
-        bridge = subprocess.Popen([PY, "-m", "sim_bridge.bridge", "paper", "--port",
-                                   str(plant_port), "--quiet"], stdout=subprocess.DEVNULL,
-                                  stderr=f, cwd=ROOT, env=_env())
-    f_w: Fw | None = None
-    try:
-        time.sleep(0.3)
-        if bridge.poll() is not None:
-            pytest.skip(f"sim_bridge.bridge exited with {bridge.returncode}: "
-                        f"{berr.read_text()[-500:]}")
-        f_w = start_fw(tmp_path / "fw", plant_port)
-        with f_w.client() as c:  # the plant's states reach the firmware: it streams positions
-            end = time.monotonic() + 5.0
-            while time.monotonic() < end:
-                if any(m.get_type() == "LOCAL_POSITION_NED" for m in c.recv(0.1)):
-                    break
-            else:
-                pytest.skip("no plant state reached the firmware within 5 s (bridge stderr: "
-                            f"{berr.read_text()[-300:]!r}; fcu stderr: "
-                            f"{f_w.stderr.read_text()[-300:]!r})")
+    """A firmware in lockstep with the plant bridge."""
+    with flying_stack(tmp_path) as f_w:
         yield f_w
-    finally:
-        if f_w is not None:
-            stop(f_w.proc)
-        stop(bridge)
 
 
 def test_arm_start_record_stop_with_the_plant(flying: Fw, tmp_path: Path) -> None:
@@ -372,7 +268,7 @@ def test_arm_start_record_stop_with_the_plant(flying: Fw, tmp_path: Path) -> Non
     out = tmp_path / "rec"
     rec = subprocess.Popen([*GCS, "record", "--out", str(out), "--duration", "1.5", "--rate",
                             "100", "--connect", f"127.0.0.1:{fw.port}"], stdout=subprocess.PIPE,
-                           stderr=subprocess.PIPE, text=True, cwd=ROOT, env=_env())
+                           stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env())
     try:
         line = rec.stderr.readline()  # printed once the stream is set up
         assert line.startswith("gcs: recording at 100 Hz"), line + rec.stderr.read()

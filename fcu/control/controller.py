@@ -39,8 +39,8 @@ from fcu.control.outer_loop import (
     path_step,
     w_s_rate,
 )
-from fcu.control.path import Path, Vec3, path_eval
-from fcu.control.profiles import SpeedProfile, YawReference, speed_eval, yaw_eval
+from fcu.control.path import Path, Vec3
+from fcu.control.profiles import SpeedProfile, SpeedScale, YawReference, yaw_eval
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 
@@ -65,17 +65,22 @@ class Gains:
 class ControllerConfig:
     """Everything the controller needs: gains, guards, the task and its model of the vehicle.
 
+    ``path`` is any object with ``eval(rho) -> (r_d, r_d^rho, r_d^rho rho)`` (the parametric
+    family fcu.control.path.Path, or a waypoint spline); ``speed`` any object with
+    ``eval(rho, r_d^rho, r_d^rho rho, t) -> (v_s, v_s^rho, v_s^t)``.
+
     J [kg m^2] (diagonal) and g [m/s^2] are the controller's model; the mass is not: it is
     estimated as 1/k_hat.
     """
 
-    path: Path
-    speed: SpeedProfile
+    path: Path  # or SplinePath
+    speed: SpeedProfile  # or MissionSpeed
     yaw: YawReference
     gains: Gains = field(default_factory=Gains)
     limits: Limits = field(default_factory=Limits)
     J: Vec3 = (0.005, 0.005, 0.005)
     g: float = 9.8
+    scale: SpeedScale | None = None  # pause/continue and start ramps; None = always 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,8 +136,11 @@ def evaluate(cfg: ControllerConfig, st: ControllerState, m: Measurement, t: floa
     """Evaluate every law at time t [s] (the maneuver started at t = 0)."""
     G = cfg.gains
     lim = cfg.limits
-    rd, rd1, rd2 = path_eval(cfg.path, st.rho)
-    vs, vs_rho, vs_t = speed_eval(cfg.speed, rd1, rd2, t)
+    rd, rd1, rd2 = cfg.path.eval(st.rho)
+    vs, vs_rho, vs_t = cfg.speed.eval(st.rho, rd1, rd2, t)
+    if cfg.scale is not None:
+        k, kdot = cfg.scale.eval(t)
+        vs, vs_rho, vs_t = k * vs, k * vs_rho, k * vs_t + kdot * vs
     psi_d, _, _ = yaw_eval(cfg.yaw, t)
     ot = outer_terms(m.r, m.v, rd, rd1, rd2, vs, vs_rho, vs_t, G.c1, G.c2)
     phi, theta, psi = m.eta

@@ -53,6 +53,10 @@ class Path:
     def axes(self) -> tuple[Axis, Axis, Axis]:
         return (self.x, self.y, self.z)
 
+    def eval(self, rho: float) -> tuple[Vec3, Vec3, Vec3]:
+        """(r_d, r_d^rho, r_d^rho rho) at ``rho`` (see ``path_eval``)."""
+        return path_eval(self, rho)
+
 
 def _f012(f: str, s: float) -> tuple[float, float, float]:
     """Return f(s), f'(s), f''(s)."""

@@ -33,6 +33,33 @@ class SpeedProfile:
         if self.mode not in ("rate", "speed"):
             raise ValueError(f"speed mode must be 'rate' or 'speed', got {self.mode!r}")
 
+    def eval(self, rho: float, rd1: Vec3, rd2: Vec3, t: float) -> tuple[float, float, float]:
+        """(v_s, v_s^rho, v_s^t) (see ``speed_eval``; this profile does not depend on rho
+        except through r_d^rho)."""
+        return speed_eval(self, rd1, rd2, t)
+
+
+@dataclass(frozen=True, slots=True)
+class SpeedScale:
+    """A factor k(t) on the speed assignment, for pause and continue and a start ramp:
+    k goes from ``k_from`` at t0 to ``k_to`` at t0 + T along a C1 smoothstep, so
+    v_s -> k v_s, v_s^rho -> k v_s^rho, v_s^t -> k v_s^t + k' v_s stay continuous."""
+
+    t0: float = 0.0
+    k_from: float = 1.0
+    k_to: float = 1.0
+    T: float = 0.0
+
+    def eval(self, t: float) -> tuple[float, float]:
+        """(k, dk/dt) at time t [s]."""
+        if t <= self.t0:
+            return self.k_from, 0.0
+        if self.T <= 0.0 or t >= self.t0 + self.T:
+            return self.k_to, 0.0
+        x = (t - self.t0) / self.T
+        d = self.k_to - self.k_from
+        return self.k_from + d * x * x * (3.0 - 2.0 * x), d * 6.0 * x * (1.0 - x) / self.T
+
 
 @dataclass(frozen=True, slots=True)
 class YawReference:
