@@ -246,7 +246,10 @@ class Firmware:
 
     # -- receive --------------------------------------------------------------------------
     def handle_gcs(self, link: UdpLink, now: float) -> None:
-        for msg, addr in link.recv(now):
+        msgs = link.recv(now)
+        while link.new_peers:  # greet a new ground station with a HEARTBEAT before answering
+            link.send(streams.heartbeat(self.core.armed, self.core.running), link.new_peers.pop())
+        for msg, addr in msgs:
             self._addr_link[addr] = link
             mtype = msg.get_type()
             if mtype == "COMMAND_LONG":
@@ -284,10 +287,11 @@ class Firmware:
         return int(self.fw_time * 1e6)
 
     def stream(self, now_fw: float) -> None:
+        wall = time.monotonic()
         for link in self.gcs:
             if not link.peers:
                 continue
-            for mid in self.sched[id(link)].due(now_fw):
+            for mid in self.sched[id(link)].due(now_fw, wall):
                 for m in streams.build(mid, self, self.time_boot_ms()):
                     link.send_to_peers(m)
 

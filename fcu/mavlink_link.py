@@ -61,6 +61,7 @@ class UdpLink:
         self._rx.robust_parsing = True
         self.stats = LinkStats()
         self.peers: dict[Addr, float] = {}  # peer address -> time of its last valid message
+        self.new_peers: list[Addr] = []  # peers heard for the first time, for the owner to greet
         self.last_peer: Addr | None = None
 
     @property
@@ -75,8 +76,10 @@ class UdpLink:
 
     # -- sending --------------------------------------------------------------------------
     def pack(self, msg: mavlink.MAVLink_message) -> bytes:
-        """Encode ``msg`` with this end's identity and sequence number."""
-        return msg.pack(self.mav)
+        """Encode ``msg`` with this end's identity and the next sequence number."""
+        data = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256  # pymavlink advances it only in send()
+        return data
 
     def send_bytes(self, data: bytes, addr: Addr | None = None) -> bool:
         """Send one datagram to ``addr`` (or the fixed remote, or the last peer)."""
@@ -143,6 +146,8 @@ class UdpLink:
             self.stats.rx_datagrams += 1
             msgs = self.decode_datagram(data)
             if msgs:
+                if addr not in self.peers:
+                    self.new_peers.append(addr)
                 self.peers[addr] = now
                 self.last_peer = addr
             for m in msgs:

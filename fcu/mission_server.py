@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import struct
 from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, fields
@@ -46,6 +45,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu.frames import ned_to_enu
+from fcu.param_server import f32 as _f32
 from fcu.param_server import statustext_messages
 
 M = mavlink
@@ -83,14 +83,6 @@ _MISSION_TYPES = frozenset({"MISSION_COUNT", "MISSION_REQUEST_LIST", "MISSION_RE
                             "MISSION_CLEAR_ALL"})
 
 
-def _f32(x: float) -> float:
-    """``x`` rounded to the nearest float32 (+-inf beyond its range, NaN stays NaN)."""
-    try:
-        return struct.unpack("<f", struct.pack("<f", x))[0]
-    except OverflowError:
-        return math.copysign(math.inf, x)
-
-
 def result_name(result: int) -> str:
     """The MAV_MISSION_RESULT name of ``result``, e.g. ``MAV_MISSION_INVALID``."""
     e = M.enums.get("MAV_MISSION_RESULT", {}).get(result)
@@ -110,14 +102,14 @@ def command_name(command: int) -> str:
 
 
 # -- mission items ---------------------------------------------------------------------------
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class MissionItem:
     """One mission item as MISSION_ITEM_INT carries it (``x``/``y`` are param5/param6 as
     int32, ``z`` is param7).
 
     Floats are held float32-rounded (what the wire carries) so an item compares equal to itself
-    after a round trip (NaN params excepted, as NaN != NaN). ValueError if an integer field is
-    not an integer or out of its field's range.
+    after a round trip; NaN (a mission item's "unset", e.g. yaw) compares equal to NaN here.
+    ValueError if an integer field is not an integer or out of its field's range.
     """
 
     seq: int
@@ -150,6 +142,18 @@ class MissionItem:
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ValueError(f"mission item {name} must be a number, got {v!r}")
             object.__setattr__(self, name, _f32(float(v)))
+
+    def _key(self) -> tuple:
+        return tuple("nan" if isinstance(v, float) and math.isnan(v) else v
+                     for v in (getattr(self, f.name) for f in fields(self)))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, MissionItem):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
     # -- construction ------------------------------------------------------------------
     @classmethod
@@ -197,7 +201,7 @@ class MissionItem:
             values = {n: getattr(item, n) for n in names}
         elif isinstance(item, dict):
             unknown = set(item) - set(names) - {"mission_type", "target_system",
-                                                "target_component"}
+                                                "target_component", "mavpackettype"}
             if unknown:
                 raise ValueError(f"unknown mission item field(s): {', '.join(sorted(unknown))}")
             values = {n: item[n] for n in names if n in item}

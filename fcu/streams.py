@@ -1,9 +1,10 @@
 """Ground-station telemetry: which messages stream at what interval, and how they are built.
 
 Every stream runs on the firmware clock (the plant's clock in lockstep, the wall clock in
-real time), except HEARTBEAT, which is sent at 1 Hz of wall time so a ground station sees the
-vehicle even before the plant connects. Intervals are per link and settable with
-MAV_CMD_SET_MESSAGE_INTERVAL (interval in us; -1 disables; 0 restores the default).
+real time) and waits at least its interval of wall time between sends; HEARTBEAT is sent at
+1 Hz of wall time so a ground station sees the vehicle even before the plant connects.
+Intervals are per link and settable with MAV_CMD_SET_MESSAGE_INTERVAL (interval in us; -1
+disables; 0 restores the default).
 
 Frames: positions and attitudes are sent in NED/FRD as MAVLink defines them (fcu.frames).
 NAMED_VALUE_FLOAT carries m_hat [kg], rho [-], w_s [1/s] and v_s [1/s]. DEBUG_FLOAT_ARRAY named
@@ -56,6 +57,7 @@ class StreamSchedule:
     def __init__(self) -> None:
         self.interval: dict[int, float] = dict(DEFAULT_INTERVALS)
         self.next_due: dict[int, float] = {mid: 0.0 for mid in self.interval}
+        self.next_wall: dict[int, float] = {mid: 0.0 for mid in self.interval}
 
     def set_interval(self, msg_id: int, interval_us: float) -> bool:
         """Apply MAV_CMD_SET_MESSAGE_INTERVAL; False if the message cannot be streamed."""
@@ -68,13 +70,23 @@ class StreamSchedule:
         else:
             self.interval[msg_id] = interval_us / 1e6
         self.next_due[msg_id] = 0.0
+        self.next_wall[msg_id] = 0.0
         return True
 
-    def due(self, now: float) -> list[int]:
-        """Message ids due at firmware time ``now``; reschedules them."""
+    def due(self, now: float, wall: float) -> list[int]:
+        """Message ids due at firmware time ``now`` [s]; reschedules them.
+
+        A stream also waits one interval of wall time ``wall`` [s] between sends, so a lockstep
+        flight at many times real time does not flood ground stations; the telemetry row
+        (DEBUG_FLOAT_ARRAY, which recorders ask for) follows the firmware clock alone.
+        """
         out = []
         for mid, iv in self.interval.items():
             if iv > 0.0 and now >= self.next_due[mid]:
+                if mid != DEBUG_FLOAT_ARRAY:
+                    if wall < self.next_wall[mid]:
+                        continue
+                    self.next_wall[mid] = wall + iv
                 out.append(mid)
                 nd = self.next_due[mid] + iv
                 self.next_due[mid] = nd if nd > now else now + iv
@@ -83,6 +95,7 @@ class StreamSchedule:
     def reset_clock(self) -> None:
         for mid in self.next_due:
             self.next_due[mid] = 0.0
+            self.next_wall[mid] = 0.0
 
 
 def heartbeat(armed: bool, running: bool) -> M.MAVLink_heartbeat_message:

@@ -91,52 +91,98 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_sitl(args: argparse.Namespace) -> int:
+    import threading
+
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from groundstation.client import ClientError
     from groundstation.outputs import print_summary, write_outputs
-    from groundstation.sitl import Ports, ProcessDied, fly
+    from groundstation.sitl import MAX_VEHICLES, Cancelled, Ports, fly
 
     sc = load_scenario(args.scenario)  # validates everything before anything starts
     duration = args.duration if args.duration is not None else sc.duration
     rate = args.rate if args.rate is not None else sc.rate
     if rate * duration < 1.0:
         raise UsageError(f"--duration {duration:g} at --rate {rate:g} is less than one step")
+    n = args.vehicles
+    if not 1 <= n <= MAX_VEHICLES:
+        raise UsageError(f"--vehicles must be within [1, {MAX_VEHICLES}], got {n}")
     transient = args.transient if args.transient is not None else min(50.0, duration / 4.0)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} exists and is not a directory")
-    ports = Ports(args.plant_port, args.gcs_port, args.api_port)
+    base = Ports(args.plant_port, args.gcs_port, args.api_port)
+    vehicles = [(i + 1, base.instance(i), out if n == 1 else out / f"vehicle{i + 1}")
+                for i in range(n)]
     console = Console(stderr=True)
+    cancel = threading.Event()
+    results: dict[int, dict] = {}
+    errors: dict[int, str] = {}
     t0 = time.perf_counter()
-    try:
-        with Progress(TextColumn("flying {task.fields[name]} (sitl)"), BarColumn(),
-                      TextColumn("{task.percentage:>5.1f}%"), TimeRemainingColumn(),
-                      console=console, transient=True) as bar:
-            task = bar.add_task("sitl", total=1.0, name=sc.name)
-            res = fly(sc, args.scenario, out, duration, rate, args.realtime, ports,
-                      progress=lambda t, T: bar.update(task, completed=t / T))
-    except ProcessDied as e:
-        print(f"gcs: error: {e}", file=sys.stderr)
-        return 1
-    except (ClientError, RuntimeError) as e:
-        print(f"gcs: error: {e}", file=sys.stderr)
-        return 1
+    with Progress(TextColumn("flying {task.fields[name]} (sitl)"), BarColumn(),
+                  TextColumn("{task.percentage:>5.1f}%"), TimeRemainingColumn(),
+                  console=console, transient=True) as bar:
+
+        done = {sysid: threading.Event() for sysid, _, _ in vehicles}
+
+        def worker(sysid: int, ports: Ports, vout: Path) -> None:
+            task = bar.add_task("sitl", total=1.0, name=f"{sc.name} #{sysid}" if n > 1
+                                else sc.name)
+            try:
+                results[sysid] = fly(sc, args.scenario, vout, duration, rate, args.realtime,
+                                     ports, progress=lambda t, T: bar.update(task,
+                                                                             completed=t / T),
+                                     sysid=sysid, cancel=cancel)
+            except Cancelled:
+                errors[sysid] = "cancelled"
+            except Exception as e:  # noqa: BLE001 - reported per vehicle below
+                errors[sysid] = str(e) or type(e).__name__
+                cancel.set()  # one vehicle failing ends the run for all
+            finally:
+                done[sysid].set()
+
+        # Not daemon threads, and no Thread.join in the wait: a Ctrl-C that interrupts
+        # join() can make a running thread look finished (CPython), and a daemon thread
+        # killed at exit would skip the cleanup that stops its processes.
+        threads = [threading.Thread(target=worker, args=v) for v in vehicles]
+        for th in threads:
+            th.start()
+        try:
+            for ev in done.values():
+                while not ev.wait(0.1):
+                    pass
+        except KeyboardInterrupt:
+            cancel.set()
+            for ev in done.values():
+                ev.wait(30)
+            raise
     total = time.perf_counter() - t0
-    s, bad = write_outputs(out, res["rows"], sc.plant.m, transient,
-                           {"scenario": sc.name, "mode": "realtime" if args.realtime
-                            else "lockstep", "rate_hz": rate, "duration_s": duration,
-                            "wall_s": res["wall"], "wall_total_s": total,
-                            "params_uploaded": res["changed"]})
-    print_summary(s, res["wall"], out, extra_files=", flight.tlog, fcu.log, sim-bridge.log")
-    print(f"sitl: uploaded {res['changed']} parameters; real-time factor of the flight "
-          f"{duration / res['wall']:.1f}x ({total:.1f} s in all)")
-    if bad:
-        print(f"gcs: error: the flight diverged: non-finite values in {', '.join(bad)}",
-              file=sys.stderr)
+    failed = {k: v for k, v in errors.items() if v != "cancelled"}
+    if failed:
+        for sysid, msg in sorted(failed.items()):
+            who = f"vehicle {sysid}: " if n > 1 else ""
+            print(f"gcs: error: {who}{msg}", file=sys.stderr)
         return 1
-    return 0
+    code = 0
+    for sysid, ports, vout in vehicles:
+        res = results[sysid]
+        s, bad = write_outputs(vout, res["rows"], sc.plant.m, transient,
+                               {"scenario": sc.name, "mode": "realtime" if args.realtime
+                                else "lockstep", "rate_hz": rate, "duration_s": duration,
+                                "wall_s": res["wall"], "wall_total_s": total, "sysid": sysid,
+                                "ports": vars(ports), "params_uploaded": res["changed"]})
+        if n > 1:
+            print(f"== vehicle {sysid} (gcs port {ports.gcs}, api port {ports.api}, plant "
+                  f"port {ports.plant})")
+        print_summary(s, res["wall"], vout,
+                      extra_files=", flight.tlog, fcu.log, sim-bridge.log")
+        print(f"sitl: uploaded {res['changed']} parameters; real-time factor of the flight "
+              f"{duration / res['wall']:.1f}x ({total:.1f} s in all)")
+        if bad:
+            print(f"gcs: error: the flight diverged: non-finite values in {', '.join(bad)}",
+                  file=sys.stderr)
+            code = 1
+    return code
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
@@ -180,6 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--realtime", action="store_true", help="real-time clocks, not lockstep")
     st.add_argument("--transient", type=_nonnegative("--transient"),
                     help="seconds excluded from the error summary (default min(50, duration/4))")
+    st.add_argument("--vehicles", type=int, default=1, help="fly N firmware-plant pairs at "
+                    "once: system ids 1..N, every port + (sysid - 1); outputs in DIR/vehicleN")
     st.add_argument("--plant-port", type=int, default=4560, help="sim-bridge UDP port")
     st.add_argument("--gcs-port", type=int, default=14550, help="firmware ground-station port")
     st.add_argument("--api-port", type=int, default=14540, help="firmware API port")

@@ -11,7 +11,8 @@
     gcs watch [--duration S]
 
 Common options: ``--connect HOST:PORT`` (the vehicle's ground-station port, default
-127.0.0.1:14550), ``--sysid N`` (the vehicle's system id, default 1), ``--timeout S`` (how long
+127.0.0.1:(14550 + sysid - 1), PX4's instance scheme), ``--sysid N`` (the vehicle's system
+id, default 1), ``--timeout S`` (how long
 to wait for the vehicle's answers; a parameter list gets the whole time, a single request or
 command a third of it per attempt, three attempts; default 3 s).
 
@@ -98,8 +99,15 @@ def _positive(name: str):
 
 
 # -- shared helpers -------------------------------------------------------------------------
+def instance_port(sysid: int, base: int = DEFAULT_ADDR[1]) -> int:
+    """The ground-station port of vehicle ``sysid`` in PX4's instance scheme: instance
+    sysid - 1 listens on base + instance (``gcs sitl --vehicles N``)."""
+    return base + sysid - 1
+
+
 def _connect(args: argparse.Namespace, tlog: Any = None) -> VehicleClient:
-    host, port = args.connect
+    host, port = args.connect if args.connect is not None else (
+        DEFAULT_ADDR[0], instance_port(args.sysid))
     return VehicleClient(host, port, target_system=args.sysid, tlog=tlog)
 
 
@@ -528,8 +536,10 @@ def _watch_live(state: WatchState, pump: Any, last_text: Any, end: float, where:
 def _common() -> argparse.ArgumentParser:
     c = argparse.ArgumentParser(add_help=False)
     g = c.add_argument_group("vehicle link")
-    g.add_argument("--connect", type=_hostport, default=DEFAULT_ADDR, metavar="HOST:PORT",
-                   help="the vehicle's ground-station port (default 127.0.0.1:14550)")
+    g.add_argument("--connect", type=_hostport, default=None, metavar="HOST:PORT",
+                   help="the vehicle's ground-station port (default 127.0.0.1:14550 for "
+                   "--sysid 1, 14550 + sysid - 1 for the others, as gcs sitl --vehicles "
+                   "numbers them)")
     g.add_argument("--sysid", type=_sysid, default=1, help="the vehicle's system id (default 1)")
     g.add_argument("--timeout", type=_positive("--timeout"), default=3.0, metavar="S",
                    help="seconds to wait for the vehicle's answers (default 3)")

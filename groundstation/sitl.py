@@ -20,6 +20,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,11 +36,23 @@ class ProcessDied(RuntimeError):
     """One of the stack's processes exited while the flight needed it."""
 
 
+class Cancelled(RuntimeError):
+    """The flight was cancelled (Ctrl-C in the ground station)."""
+
+MAX_VEHICLES = 10  # api ports 14540 + i must stay below the gcs base port 14550
+
+
 @dataclass
 class Ports:
+    """UDP ports of one vehicle: the bridge's plant port, the firmware's gcs and api ports."""
+
     plant: int = 4560
     gcs: int = 14550
     api: int = 14540
+
+    def instance(self, i: int) -> Ports:
+        """PX4's instance scheme: instance i (system id i + 1) adds i to every port."""
+        return Ports(self.plant + i, self.gcs + i, self.api + i)
 
 
 @dataclass
@@ -99,7 +112,7 @@ def stop_children(children: list[Child], grace: float = 5.0) -> None:
 
 
 def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realtime: bool,
-        ports: Ports, progress=None, sysid: int = 1) -> dict:
+        ports: Ports, progress=None, sysid: int = 1, cancel: threading.Event | None = None) -> dict:
     """Fly the scenario through the SITL stack; returns the onboard rows and timing info.
 
     Raises ProcessDied, ClientError or RuntimeError on failure, always after cleaning up.
@@ -112,6 +125,8 @@ def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realti
     try:
         bridge_args = ["-m", "sim_bridge.bridge", spec, "--port", str(ports.plant), "--rate",
                        f"{rate:g}", "--quiet"] + (["--realtime"] if realtime else [])
+        if sysid != 1:
+            bridge_args += ["--sysid", str(sysid)]
         children.append(_spawn("sim-bridge", bridge_args, out / "sim-bridge.log"))
         fcu_args = ["-m", "fcu.app", "--mode", "realtime" if realtime else "lockstep", "--rate",
                     f"{rate:g}", "--plant", f"127.0.0.1:{ports.plant}", "--gcs-port",
@@ -120,6 +135,8 @@ def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realti
         children.append(_spawn("fcu", fcu_args, out / "fcu.log"))
 
         def alive() -> None:
+            if cancel is not None and cancel.is_set():
+                raise Cancelled("cancelled")
             for c in children:
                 c.check()
 

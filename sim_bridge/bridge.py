@@ -19,7 +19,10 @@ lockstep (default)
     resend timeout [s wall] -> resend the same datagram (counted), forever. On the matching reply
     integrate by dt if the firmware reports armed and auto, otherwise hold the state (a test
     stand: the maneuver starts from the initial state), then k += 1 and send the next frame at
-    once. The run is fully determined by the reply sequence, however fast or slow the firmware.
+    once while the plant flies; while it is held, frames are paced at real time (nothing moves,
+    so there is no point in spinning both processes and every ground station's telemetry as
+    fast as they can go). The run is fully determined by the reply sequence, however fast or
+    slow the firmware.
 realtime
     The plant free-runs on the wall clock (time.monotonic) at ``rate``: tick k is due at
     ``t0 + k dt``; each tick integrates dt with the newest command received (same armed/auto
@@ -143,6 +146,7 @@ class Bridge:
         self._frame_k = -1
         self._reply: Command | None = None  # lockstep: the matching reply, once received
         self._sent_at = 0.0  # [s monotonic] last send of the current frame
+        self._idle_next = 0.0  # [s monotonic] wall deadline of the next frame while idle
         self._heard_at = 0.0  # [s monotonic] last matching reply / usable command
         self._noticed_at = 0.0  # [s monotonic] last silence notice
         self._hb_due = 0.0  # [s monotonic] next own HEARTBEAT
@@ -336,6 +340,14 @@ class Bridge:
         u, tau, armed, auto = self._reply
         if armed and auto:
             self.state = rk4_step(self.state, u, tau, self.params, self.dt, self.substeps)
+            self._idle_next = now
+        else:
+            # On the stand nothing moves: pace the frames at real time instead of spinning
+            # both processes (and every ground station's stream) as fast as they can go.
+            self._idle_next = max(self._idle_next, now - self.dt) + self.dt
+            if self._idle_next > now:
+                time.sleep(self._idle_next - now)
+                now = time.monotonic()
         self.k += 1
         self.stats.frames += 1
         self._send_frame(now)

@@ -171,3 +171,33 @@ def test_sitl_bad_scenario_starts_nothing(tmp_path):
     assert r.returncode == 2 and "no-such" in r.stderr
     assert not out.exists()
     assert stack_pids(ports) == []
+
+
+def test_two_vehicles_at_once_do_not_cross_talk(tmp_path):
+    ports = free_ports(3)
+    base = min(ports)
+    if base > 65000:
+        base = 40000
+    args = ["--plant-port", str(base), "--gcs-port", str(base + 20), "--api-port",
+            str(base + 10)]
+    out = tmp_path / "two"
+    r = run_gcs("sitl", "paper", "--out", str(out), "--duration", "3", "--vehicles", "2",
+                *args, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    single = tmp_path / "one"
+    r1 = run_gcs("sitl", "paper", "--out", str(single), "--duration", "3", *args, timeout=120)
+    assert r1.returncode == 0, r1.stderr
+    ref = (single / "telemetry.csv").read_bytes()
+    from pymavlink import mavutil
+
+    for sysid in (1, 2):
+        v = out / f"vehicle{sysid}"
+        assert (v / "telemetry.csv").read_bytes() == ref, f"vehicle {sysid} differs"
+        log = (v / "fcu.log").read_text()
+        assert f"sysid {sysid}," in log and ", resets 0," in log, log
+        mlog = mavutil.mavlink_connection(str(v / "flight.tlog"))
+        seen = set()
+        while (m := mlog.recv_match(type="HEARTBEAT")) is not None:
+            if m.get_srcSystem() != 255:  # our own heartbeats are in the tlog too
+                seen.add(m.get_srcSystem())
+        assert seen == {sysid}

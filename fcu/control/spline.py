@@ -223,8 +223,8 @@ class SplinePath:
         c = self._coef[i]
         for k in range(3):
             b, cc, d = c[4 * k + 1], c[4 * k + 2], c[4 * k + 3]
-            p = np.array([3.0 * d, 2.0 * cc, b])  # r'_k(u), highest power first
-            q += np.polymul(p, p)
+            # (b + 2c u + 3d u²)², highest power first
+            q += (9.0 * d * d, 12.0 * cc * d, 4.0 * cc * cc + 6.0 * b * d, 4.0 * b * cc, b * b)
         return q
 
     def _tangent_extrema(self) -> list[tuple[float, float, float]]:
