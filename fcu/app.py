@@ -83,6 +83,7 @@ class Firmware:
         self._text_id = 0
         self.overruns = 0
         self.jitter_us = array("f")
+        self.jitter_window_max = 0.0  # largest |period error| [us] since the last report
         self._busy = 0.0
         self._busy_since = time.monotonic()
         self._load = 0
@@ -367,7 +368,11 @@ class Firmware:
             # the tick: period error and overruns, then one step with the newest state
             late = now - next_tick
             if prev_tick is not None:
-                self.jitter_us.append((now - prev_tick - period) * 1e6)
+                err_us = (now - prev_tick - period) * 1e6
+                self.jitter_us.append(err_us)
+                a = abs(err_us)
+                if a > self.jitter_window_max:
+                    self.jitter_window_max = a
             prev_tick = now
             if late > period:
                 self.overruns += int(late // period)

@@ -7,7 +7,9 @@ Intervals are per link and settable with MAV_CMD_SET_MESSAGE_INTERVAL (interval 
 disables; 0 restores the default).
 
 Frames: positions and attitudes are sent in NED/FRD as MAVLink defines them (fcu.frames).
-NAMED_VALUE_FLOAT carries m_hat [kg], rho [-], w_s [1/s] and v_s [1/s]. DEBUG_FLOAT_ARRAY named
+NAMED_VALUE_FLOAT carries m_hat [kg], rho [-], w_s [1/s] and v_s [1/s]; in real time also
+jitter_us (the largest period error since the previous report [us]) and overruns (a count).
+DEBUG_FLOAT_ARRAY named
 "maneuver" (off by default) carries one full telemetry row (groundstation.telemetry columns
 t..tau_z, t in data[0]) in float32, which ``gcs record`` asks for.
 """
@@ -155,10 +157,17 @@ def build(mid: int, fw, time_boot_ms: int) -> list[M.MAVLink_message]:
             time_boot_ms, M.MAV_FRAME_LOCAL_NED, mask, x, y, z, 0, 0, 0, 0, 0, 0, 0, 0)]
     if mid == NAMED_VALUE_FLOAT:
         st = core.st
-        return [M.MAVLink_named_value_float_message(time_boot_ms, b"m_hat", 1.0 / st.k_hat),
-                M.MAVLink_named_value_float_message(time_boot_ms, b"rho", st.rho),
-                M.MAVLink_named_value_float_message(time_boot_ms, b"w_s", st.w_s),
-                M.MAVLink_named_value_float_message(time_boot_ms, b"v_s", ev.v_s)]
+        out = [M.MAVLink_named_value_float_message(time_boot_ms, b"m_hat", 1.0 / st.k_hat),
+               M.MAVLink_named_value_float_message(time_boot_ms, b"rho", st.rho),
+               M.MAVLink_named_value_float_message(time_boot_ms, b"w_s", st.w_s),
+               M.MAVLink_named_value_float_message(time_boot_ms, b"v_s", ev.v_s)]
+        if not fw.lockstep:  # real time: the loop's health since the last report
+            out.append(M.MAVLink_named_value_float_message(time_boot_ms, b"jitter_us",
+                                                           fw.jitter_window_max))
+            out.append(M.MAVLink_named_value_float_message(time_boot_ms, b"overruns",
+                                                           float(fw.overruns)))
+            fw.jitter_window_max = 0.0
+        return out
     if mid == DEBUG_FLOAT_ARRAY:
         row = fw.last_row
         if row is None:

@@ -103,13 +103,14 @@ def start_bridge(tmp: Path, port: int, *args: str) -> subprocess.Popen:
 
 
 @contextmanager
-def flying_stack(tmp: Path, bridge_args: tuple[str, ...] = ()) -> Iterator[Fw]:
+def flying_stack(tmp: Path, bridge_args: tuple[str, ...] = (),
+                 fw_args: tuple[str, ...] = ()) -> Iterator[Fw]:
     """A firmware in lockstep with the plant bridge, with plant state already arriving."""
     plant_port = free_port()
     bridge = start_bridge(tmp, plant_port, *bridge_args)
     f_w: Fw | None = None
     try:
-        f_w = start_fw(tmp / "fw", plant_port)
+        f_w = start_fw(tmp / "fw", plant_port, fw_args)
         with f_w.client() as c:
             end = time.monotonic() + 5.0
             while time.monotonic() < end:
