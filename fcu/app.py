@@ -36,6 +36,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from fcu import streams, wire
 from fcu.firmware import FirmwareCore
 from fcu.mavlink_link import Addr, UdpLink
+from fcu.mission import build_plan
+from fcu.mission_server import MissionServer
 from fcu.onboard_log import LogWriter
 from fcu.param_server import ParamServer, statustext_messages
 
@@ -77,6 +79,11 @@ class Firmware:
         self.last_row_usec = 0
         self.core = FirmwareCore(self.params.values, rate, log_row=self._log_row,
                                  notify=self.statustext)
+        self._plan = None  # the plan validated for the upload being committed
+        self.missions = MissionServer(sysid, 1, send=self._send_to,
+                                      validate=self._validate_mission,
+                                      on_commit=self._mission_committed,
+                                      broadcast=self._broadcast)
         self.plant_seen = -math.inf  # wall time of the last state
         self.fw_time = 0.0  # firmware clock [s]
         self.stop_requested = False
@@ -120,11 +127,51 @@ class Firmware:
             for link in self.gcs:
                 link.send_to_peers(msg)
 
+    def _broadcast(self, msg: M.MAVLink_message) -> None:
+        for link in self.gcs:
+            link.send_to_peers(msg)
+
     def _params_changed(self, values: dict[str, float]) -> None:
         self.core.set_params(values)
 
+    # -- missions -------------------------------------------------------------------------
+    def _validate_mission(self, items) -> str | None:
+        if not items:
+            self._plan = None
+            return None
+        plan = build_plan(items, self.core.values)
+        if isinstance(plan, str):
+            return plan
+        self._plan = plan
+        return None
+
+    def _mission_committed(self, items) -> None:
+        self.core.set_mission(self._plan if items else None)
+        if items:
+            p = self._plan.path
+            self.statustext(f"mission: {len(p.knots)} waypoints, {p.length:.1f} m of path; "
+                            "flown from the next start", M.MAV_SEVERITY_INFO)
+        else:
+            self.statustext("mission cleared: the PTH_ path is flown", M.MAV_SEVERITY_INFO)
+
+    def _mission_progress(self) -> None:
+        core = self.core
+        plan = core.flying_mission
+        for seq in core.reached:
+            self.missions.reached(seq)
+            self.statustext(f"reached waypoint {plan.waypoint_seqs.index(seq)} (item {seq})",
+                            M.MAV_SEVERITY_INFO)
+        core.reached.clear()
+        if core.next_wp < len(plan.waypoint_seqs):
+            self.missions.set_current(plan.waypoint_seqs[core.next_wp], M.MISSION_STATE_ACTIVE)
+        else:
+            self.missions.set_state(M.MISSION_STATE_COMPLETE)
+            self.statustext("mission complete: holding at the last waypoint",
+                            M.MAV_SEVERITY_INFO)
+
     def _param_locked(self, name: str) -> str | None:
-        if self.core.running and name.startswith(("PTH_", "SPD_", "MAN_RHO0", "MAN_KHAT0")):
+        if self.core.running and name.startswith(("PTH_", "SPD_", "MIS_", "MAN_RHO0",
+                                                  "MAN_KHAT0")):
             return f"{name} cannot change while the maneuver runs"
         return None
 
@@ -227,8 +274,10 @@ class Firmware:
         self.params = ParamServer(self.params.store_path, self.sysid, 1, send=self._send_to,
                                   on_change=self._params_changed)
         self.params.locked = self._param_locked
+        plan = self.core.mission
         self.core = FirmwareCore(self.params.values, self.rate, log_row=self._log_row,
                                  notify=self.statustext)
+        self.core.set_mission(plan)  # the mission store survives, as PX4's dataman does
         for sched in self.sched.values():
             sched.reset_clock()
 
@@ -257,6 +306,8 @@ class Firmware:
                 self.handle_command(msg, link, addr)
             elif mtype.startswith("PARAM_"):
                 self.params.handle(msg, addr, now)
+            elif mtype.startswith("MISSION_"):
+                self.missions.handle(msg, addr, now)
 
     def handle_plant(self, now: float) -> None:
         for msg, _addr in self.plant.recv(now):
@@ -279,6 +330,8 @@ class Firmware:
         u, tau = core.on_state(time_usec, meas)
         self.plant.send(wire.actuator_message(time_usec if self.lockstep else self._fw_usec(),
                                               u, tau, core.armed, core.running, self.lockstep))
+        if core.reached:
+            self._mission_progress()
         if was_running and not core.running:
             self._close_log()
         self.fw_time = time_usec / 1e6 if self.lockstep else self.fw_time
@@ -307,6 +360,8 @@ class Firmware:
                 if now - seen > PEER_TIMEOUT_S:
                     del link.peers[addr]
             link.send_to_peers(hb)
+            if self.missions.count:
+                link.send_to_peers(self.missions.mission_current())
         span = now - self._busy_since
         if span > 0:
             self._load = int(1000 * self._busy / span)
@@ -343,6 +398,7 @@ class Firmware:
                 self.housekeeping(now)
                 next_hk = now + 1.0
             self.params.tick(now)
+            self.missions.tick(now)
             timeout = 0.002 if self.params_busy() else min(0.05, next_hk - now)
             self._poll(timeout, now)
 
@@ -362,6 +418,7 @@ class Firmware:
                 self.housekeeping(now)
                 next_hk = now + 1.0
             self.params.tick(now)
+            self.missions.tick(now)
             if now < next_tick:
                 self._poll(min(next_tick - now, 0.002 if self.params_busy() else 0.05), now)
                 continue

@@ -59,6 +59,10 @@ class FirmwareCore:
             self.values.update(values)
         self.scale: SpeedScale | None = None  # pause/continue ramps of v_s
         self.paused = False
+        self.mission = None  # fcu.mission.MissionPlan, flown instead of the PTH_ path if set
+        self.flying_mission = None  # the plan of the running maneuver
+        self.next_wp = 0  # index of the next waypoint not yet reached
+        self.reached: list[int] = []  # mission seqs reached since the caller last looked
         self.cfg: ControllerConfig = self._build_config()
         self.expected_dt_us = int(round(1e6 / rate_hz))
         self.log_row = log_row
@@ -77,7 +81,15 @@ class FirmwareCore:
     # -- parameters and commands ----------------------------------------------------------
     def _build_config(self) -> ControllerConfig:
         cfg = ptable.controller_config(self.values)
+        plan = self.flying_mission
+        if plan is not None:
+            cfg = replace(cfg, path=plan.path, speed=plan.speed)
         return replace(cfg, scale=self.scale) if self.scale is not None else cfg
+
+    def set_mission(self, plan) -> None:
+        """Fly ``plan`` (a fcu.mission.MissionPlan, or None for the PTH_ path) from the next
+        start on; a running maneuver keeps its path."""
+        self.mission = plan
 
     def set_params(self, values: dict[str, float]) -> None:
         """Take a new full parameter set (already validated); applies from the next step."""
@@ -129,15 +141,21 @@ class FirmwareCore:
             return "start refused: not armed"
         if self.running:
             return "start refused: the maneuver is already running"
-        problem = ptable.path_problem(self.values)
-        if problem:
-            return f"start refused: {problem}"
+        if self.mission is None:
+            problem = ptable.path_problem(self.values)
+            if problem:
+                return f"start refused: {problem}"
         self.running = True
         self._start_pending = True
         self.paused = False
-        if self.scale is not None:
-            self.scale = None
-            self.cfg = self._build_config()
+        self.flying_mission = self.mission
+        self.next_wp = 0
+        self.reached = []
+        # a mission starts from standstill: v_s ramps up over SPD_RAMP_T; the PTH_ path flies
+        # its speed profile as given (the paper's starts at zero by itself)
+        self.scale = (SpeedScale(0.0, 0.0, 1.0, self.values["SPD_RAMP_T"])
+                      if self.mission is not None else None)
+        self.cfg = self._build_config()
         return None
 
     def stop(self) -> None:
@@ -180,7 +198,8 @@ class FirmwareCore:
         if self._start_pending or last is None:
             self._start_pending = False
             self.t0_usec = time_usec
-            self.st = initial_state(self.values["MAN_KHAT0"], self.values["MAN_RHO0"])
+            rho0 = 0.0 if self.flying_mission is not None else self.values["MAN_RHO0"]
+            self.st = initial_state(self.values["MAN_KHAT0"], rho0)
         else:
             self.st = advance(cfg, self.st, self.ev, (time_usec - last) / 1e6)
         st = self.st
@@ -200,6 +219,12 @@ class FirmwareCore:
             self.stop()
             return self.reply
         self.reply = (u, tau)
+        plan = self.flying_mission
+        if plan is not None and self.next_wp < len(plan.knots):
+            reach = self.values["MIS_REACH"]
+            while self.next_wp < len(plan.knots) and st.rho >= plan.knots[self.next_wp] - reach:
+                self.reached.append(plan.waypoint_seqs[self.next_wp])
+                self.next_wp += 1
         if self.log_row is not None:
             r, rd, eta = m.r, ev.r_d, m.eta
             self.log_row((t, r[0], r[1], r[2], rd[0], rd[1], rd[2], eta[0], eta[1], eta[2],

@@ -315,3 +315,27 @@ def quat_ned_frd_to_enu_flu(q: Sequence[float]) -> Quat:
     """
     w, x, y, z = q
     return _canonical(w + z, x + y, x - y, w - z)
+
+
+# -- geodetic <-> local ENU (missions from ground stations that speak latitude/longitude) ------
+EARTH_RADIUS_M = 6378137.0  # WGS-84 equatorial radius
+
+
+def geodetic_to_enu(lat_deg: float, lon_deg: float, alt_m: float, lat0_deg: float,
+                    lon0_deg: float, alt0_m: float) -> Vec3:
+    """Latitude/longitude [deg] and altitude [m] to ENU metres about a home point.
+
+    A local tangent plane (equirectangular) approximation, as PX4's map_projection uses for
+    short ranges: exact at home, about 1e-6 relative error per km. Altitude up = alt - alt0.
+    """
+    k = math.pi / 180.0 * EARTH_RADIUS_M
+    north = (lat_deg - lat0_deg) * k
+    east = (lon_deg - lon0_deg) * k * math.cos(math.radians(lat0_deg))
+    return (east, north, alt_m - alt0_m)
+
+
+def enu_to_geodetic(e: float, n: float, u: float, lat0_deg: float, lon0_deg: float,
+                    alt0_m: float) -> Vec3:
+    """The inverse of ``geodetic_to_enu``: (lat [deg], lon [deg], alt [m])."""
+    k = math.pi / 180.0 * EARTH_RADIUS_M
+    return (lat0_deg + n / k, lon0_deg + e / (k * math.cos(math.radians(lat0_deg))), alt0_m + u)

@@ -184,7 +184,64 @@ def cmd_upload(args: argparse.Namespace) -> int:
     wanted = {n: wire_value(n, v) for n, v in sc.params.items()}
     with _connect(args) as client:
         current = client.param_list(args.timeout)
-        return set_many(client, wanted, current, args, "uploaded")
+        code = set_many(client, wanted, current, args, "uploaded")
+        if code == 0:  # the mission needs the MIS_ parameters first
+            from groundstation.mission_client import clear_mission, upload_mission
+
+            if sc.waypoints:
+                items = sc.mission_items()
+                upload_mission(client, items)
+                print(f"uploaded a mission of {len(items)} items ({len(sc.waypoints)} "
+                      "waypoints)")
+            else:  # the file's [path] is to be flown: no mission left over from before
+                clear_mission(client)
+        return code
+
+
+def cmd_mission_upload(args: argparse.Namespace) -> int:
+    """``gcs mission upload FILE``: send only the file's [mission] with the mission protocol."""
+    from groundstation.mission_client import upload_mission
+    from groundstation.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    if not sc.waypoints:
+        raise _usage_error(f"{args.scenario} has no [mission] waypoints")
+    items = sc.mission_items()
+    with _connect(args) as client:
+        upload_mission(client, items)
+    print(f"uploaded a mission of {len(items)} items ({len(sc.waypoints)} waypoints)")
+    return 0
+
+
+def cmd_mission_download(args: argparse.Namespace) -> int:
+    """``gcs mission download``: read the vehicle's mission back and print it (ENU metres)."""
+    from pymavlink.dialects.v20 import common as M
+
+    from groundstation.mission_client import download_mission
+
+    with _connect(args) as client:
+        items = download_mission(client)
+    print(f"{len(items)} items")
+    for it in items:
+        if it.command == M.MAV_CMD_NAV_WAYPOINT and it.is_local:
+            e, n, u = it.enu()
+            print(f"{it.seq:3d} WAYPOINT      x {e:.4f}  y {n:.4f}  z {u:.4f}   (ENU m)")
+        elif it.command == M.MAV_CMD_DO_CHANGE_SPEED:
+            print(f"{it.seq:3d} CHANGE_SPEED  {it.param2:g} m/s")
+        else:
+            print(f"{it.seq:3d} command {it.command} frame {it.frame} x {it.x} y {it.y} "
+                  f"z {it.z:g}")
+    return 0
+
+
+def cmd_mission_clear(args: argparse.Namespace) -> int:
+    """``gcs mission clear``: remove the mission (the PTH_ path is flown again)."""
+    from groundstation.mission_client import clear_mission
+
+    with _connect(args) as client:
+        clear_mission(client)
+    print("mission cleared")
+    return 0
 
 
 def cmd_param_list(args: argparse.Namespace) -> int:
@@ -554,6 +611,17 @@ def add_parsers(sub: Any) -> None:
                         help="set the vehicle's parameters to a scenario's")
     up.add_argument("scenario", help="built-in scenario name (e.g. paper) or a .toml file")
     up.set_defaults(func=cmd_upload)
+
+    ms = sub.add_parser("mission", help="the vehicle's waypoint mission (upload, download, "
+                        "clear)")
+    msub = ms.add_subparsers(dest="mission_command", required=True)
+    mu = msub.add_parser("upload", parents=[common], help="send a file's [mission] waypoints")
+    mu.add_argument("scenario", help="a scenario/mission .toml file or built-in name")
+    mu.set_defaults(func=cmd_mission_upload)
+    md = msub.add_parser("download", parents=[common], help="read the mission back")
+    md.set_defaults(func=cmd_mission_download)
+    mc = msub.add_parser("clear", parents=[common], help="remove the mission")
+    mc.set_defaults(func=cmd_mission_clear)
 
     pp = sub.add_parser("param", help="the vehicle's parameters (list, get, set, save, load)")
     psub = pp.add_subparsers(dest="param_command", required=True, metavar="ACTION")

@@ -14,6 +14,9 @@ Sections:
   [path]       min_drho check_span, and [path.x|y|z] const, terms = [{f, a, b, c}, ...]
   [speed]      mode ("rate" | "speed") amp omega phase bias
   [yaw]        amp omega phase bias
+  [mission]    speed speed_max blend end_ramp reach, and waypoints = [{x, y, z, speed}, ...]
+               (ENU metres; speed [m/s], optional, from that waypoint on): fly a waypoint
+               spline (uploaded with the mission protocol) instead of the [path] terms
   [run]        duration [s], rate [Hz]
 """
 
@@ -30,7 +33,7 @@ from fcu import params as ptable
 from sim_bridge.plant import PlantParams, State, make_state
 
 TOP_KEYS = {"name", "description", "vehicle", "initial", "controller", "limits", "path", "speed",
-            "yaw", "run"}
+            "yaw", "mission", "run"}
 
 
 class ScenarioError(ValueError):
@@ -55,6 +58,24 @@ class Scenario:
     duration: float = 200.0
     rate: float = 500.0
     description: str = ""
+    #: waypoint mission: ((east, north, up) [m], speed from this waypoint on [m/s] or None)
+    waypoints: tuple[tuple[tuple[float, float, float], float | None], ...] = ()
+
+    def mission_items(self) -> list:
+        """The mission as MAVLink items: NAV_WAYPOINT (MAV_FRAME_LOCAL_ENU) per waypoint, and a
+        DO_CHANGE_SPEED after each waypoint that sets a speed."""
+        from pymavlink.dialects.v20 import common as M
+
+        from fcu.mission_server import MissionItem
+
+        items = []
+        for (e, n, u), speed in self.waypoints:
+            items.append(MissionItem.waypoint(len(items), e, n, u))
+            if speed is not None:
+                items.append(MissionItem(seq=len(items), frame=M.MAV_FRAME_MISSION,
+                                         command=M.MAV_CMD_DO_CHANGE_SPEED, param1=1.0,
+                                         param2=speed, param3=-1.0))
+        return items
 
 
 def builtin_names() -> list[str]:
@@ -248,8 +269,46 @@ def parse_scenario(doc: dict, source: str) -> Scenario:
     if problem:
         raise ScenarioError(source, "path", problem)
 
+    waypoints = []
+    mis = _table(source, doc, "mission", _section_keys("mission") | {"waypoints"})
+    for k, x in mis.items():
+        if k != "waypoints":
+            put(f"mission.{k}", x)
+    if "mission" in doc:
+        full.update(values)
+        wps = mis.get("waypoints")
+        if not isinstance(wps, list) or len(wps) < 2:
+            raise ScenarioError(source, "mission.waypoints", "must be a list of at least 2 "
+                                "waypoints {x, y, z[, speed]}")
+        for i, w in enumerate(wps):
+            where = f"mission.waypoints[{i}]"
+            if not isinstance(w, dict):
+                raise ScenarioError(source, where, "must be a table {x, y, z[, speed]}")
+            for k in w:
+                if k not in ("x", "y", "z", "speed"):
+                    raise ScenarioError(source, f"{where}.{k}", "unknown key (expected one "
+                                        "of: x, y, z, speed)")
+            pos = tuple(_number(source, f"{where}.{k}", w.get(k)) for k in ("x", "y", "z"))
+            sp = w.get("speed")
+            if sp is not None:
+                sp = _number(source, f"{where}.speed", sp, positive=True)
+            waypoints.append((pos, sp))
+        from fcu.mission import build_plan
+        from fcu.mission_server import MissionItem
+
+        items = Scenario("", source, plant, initial, waypoints=tuple(waypoints)).mission_items()
+        try:
+            items = [MissionItem.coerce(it) for it in items]
+        except ValueError as e:
+            raise ScenarioError(source, "mission.waypoints", str(e)) from None
+        plan = build_plan(items, full)
+        if isinstance(plan, str):
+            raise ScenarioError(source, "mission", plan)
+
     run = _table(source, doc, "run", {"duration", "rate"})
     duration = _number(source, "run.duration", run.get("duration", 200.0), positive=True)
     rate = _number(source, "run.rate", run.get("rate", 500.0), positive=True)
+    full.update(values)
     return Scenario(name=name, source=source, plant=plant, initial=initial, params=full,
-                    duration=duration, rate=rate, description=desc)
+                    duration=duration, rate=rate, description=desc,
+                    waypoints=tuple(waypoints))

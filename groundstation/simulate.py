@@ -28,6 +28,13 @@ def run_closed_loop(sc: Scenario, duration: float, rate: float, substeps: int = 
     rows: list[Row] = []
     sat_all = 0
     core = FirmwareCore(sc.params, rate, log_row=rows.append)
+    if sc.waypoints:
+        from fcu.mission import build_plan
+
+        plan = build_plan(sc.mission_items(), sc.params)
+        if isinstance(plan, str):  # load_scenario checked it already
+            raise ValueError(plan)
+        core.set_mission(plan)
     core.arm()
     core.start()
     dt_us = int(round(1e6 / rate))

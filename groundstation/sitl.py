@@ -27,6 +27,7 @@ from pathlib import Path
 
 from fcu.onboard_log import read_log
 from groundstation.client import ClientError, VehicleClient
+from groundstation.mission_client import upload_mission
 from groundstation.scenario import Scenario
 
 MSG_DEBUG_FLOAT_ARRAY = 350
@@ -163,6 +164,8 @@ def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realti
                 refused.append(f"{name}: {reason or f'echo {echoed!r}'}")
         if refused:
             raise ClientError("upload refused: " + "; ".join(refused))
+        if sc.waypoints:
+            upload_mission(client, sc.mission_items())
         client.set_message_interval(MSG_DEBUG_FLOAT_ARRAY, 20000)
         alive()
         if client.arm() != 0:

@@ -521,3 +521,17 @@ def test_body_rates_consistent_with_euler_kinematics(
     scale = 1.0 + max(abs(phi_dot), abs(theta_dot), abs(psi_dot))
     assert_vec_close(eta_dot_ned, (phi_dot, -theta_dot, -psi_dot), 1e-9 * scale)
     assert fr.frd_to_flu(omega_frd) == omega_flu
+
+
+def test_geodetic_round_trip_and_scale():
+    from fcu.frames import enu_to_geodetic, geodetic_to_enu
+
+    lat0, lon0, alt0 = 47.397742, 8.545594, 488.0
+    assert geodetic_to_enu(lat0, lon0, alt0, lat0, lon0, alt0) == (0.0, 0.0, 0.0)
+    e, n, u = geodetic_to_enu(lat0 + 1e-5, lon0, alt0 + 2.0, lat0, lon0, alt0)
+    assert abs(n - 1.113195) < 1e-5 and abs(e) < 1e-12 and u == 2.0  # 1e-5 deg ~ 1.11 m
+    e, n, u = geodetic_to_enu(lat0, lon0 + 1e-5, alt0, lat0, lon0, alt0)
+    assert abs(e - 1.113195 * math.cos(math.radians(lat0))) < 1e-5
+    for enu in [(3.0, -4.0, 1.5), (-120.0, 250.0, -3.0)]:
+        back = geodetic_to_enu(*enu_to_geodetic(*enu, lat0, lon0, alt0), lat0, lon0, alt0)
+        assert all(abs(a - b) < 1e-6 for a, b in zip(back, enu, strict=True))

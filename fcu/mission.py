@@ -1,0 +1,121 @@
+"""Waypoint missions as the controller's path: items -> a checked flight plan. No I/O.
+
+A mission is a list of MAVLink mission items (fcu.mission_server.MissionItem). NAV_WAYPOINT items
+give the waypoints: in a local frame (MAV_FRAME_LOCAL_ENU or MAV_FRAME_LOCAL_NED; x, y in
+metres * 1e4 as MISSION_ITEM_INT defines), or in a global frame (latitude, longitude in
+degrees * 1e7; altitude absolute or relative to home), converted to ENU about the home point
+HOME_LAT_E7, HOME_LON_E7, HOME_ALT (fcu.frames.geodetic_to_enu), as QGroundControl and MAVProxy
+send them; the path
+r_d(rho) is the natural cubic spline through them in chord length (fcu.control.spline:
+C2-continuous, bounded r_d^rho rho as Assumption 1 asks, rho in metres of chord). A
+MAV_CMD_DO_CHANGE_SPEED item sets the speed along the path (param2, m/s) from the preceding
+waypoint on (before the first waypoint: from the start); without one the speed is MIS_SPEED.
+The speed assignment is then v_s = s(rho) e(rho) / |r_d^rho| (fcu.control.spline.MissionSpeed):
+it blends smoothly across speed changes and goes smoothly to zero over the last MIS_END_RAMP
+metres, so the vehicle comes to a hold at the last waypoint.
+
+``build_plan`` refuses, with a reason, what the controller cannot fly: fewer than two
+waypoints, global frames, unsupported commands, consecutive duplicate waypoints, a tangent
+|r_d^rho| that comes near zero (v_s divides by it), a curvature demand beyond LIM_TILT, or a
+speed beyond MIS_SPEED_MAX.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as M
+
+from fcu.control.spline import MissionSpeed, SplinePath
+from fcu.frames import geodetic_to_enu
+from fcu.mission_server import MissionItem
+
+NAV_WAYPOINT = M.MAV_CMD_NAV_WAYPOINT
+CHANGE_SPEED = M.MAV_CMD_DO_CHANGE_SPEED
+LOCAL_FRAMES = (M.MAV_FRAME_LOCAL_ENU, M.MAV_FRAME_LOCAL_NED)
+GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                 M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+RELATIVE_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+
+
+@dataclass(frozen=True)
+class MissionPlan:
+    """A flyable mission: the spline path, its speed assignment, and which item is which."""
+
+    path: SplinePath
+    speed: MissionSpeed
+    waypoint_seqs: tuple[int, ...]  # mission seq of each waypoint, in order
+    items: tuple[MissionItem, ...]
+
+    @property
+    def knots(self) -> tuple[float, ...]:
+        """rho of each waypoint [m of chord]."""
+        return self.path.knots
+
+
+def build_plan(items: list[MissionItem], values: dict[str, float]) -> MissionPlan | str:
+    """Turn mission items into a MissionPlan, or return the reason it cannot be flown.
+
+    ``values`` are the firmware's parameters (MIS_SPEED, MIS_SPEED_MAX, MIS_BLEND,
+    MIS_END_RAMP, PTH_MIN_DRHO, LIM_TILT, MAN_G).
+    """
+    waypoints: list[tuple[float, float, float]] = []
+    seqs: list[int] = []
+    changes: list[tuple[int, float]] = []
+    cruise = values["MIS_SPEED"]
+    vmax = values["MIS_SPEED_MAX"]
+    lat0, lon0 = values["HOME_LAT_E7"] * 1e-7, values["HOME_LON_E7"] * 1e-7
+    alt0 = values["HOME_ALT"]
+    for it in items:
+        if it.command == NAV_WAYPOINT:
+            if it.frame in LOCAL_FRAMES:
+                e, n, u = it.enu()
+            elif it.frame in GLOBAL_FRAMES:
+                e, n, u = geodetic_to_enu(it.x * 1e-7, it.y * 1e-7, it.z, lat0, lon0,
+                                          0.0 if it.frame in RELATIVE_FRAMES else alt0)
+            else:
+                return (f"item {it.seq}: frame {it.frame} is not supported (local ENU/NED, "
+                        "or global with absolute or relative altitude)")
+            if not all(math.isfinite(c) for c in (e, n, u)):
+                return f"item {it.seq}: waypoint is not finite"
+            if waypoints and waypoints[-1] == (e, n, u):
+                return f"item {it.seq}: waypoint repeats the previous one"
+            waypoints.append((e, n, u))
+            seqs.append(it.seq)
+        elif it.command == CHANGE_SPEED:
+            v = it.param2
+            if not math.isfinite(v) or v <= 0.0 or v > vmax:
+                return (f"item {it.seq}: speed {v:g} m/s outside (0, {vmax:g}] "
+                        "(MIS_SPEED_MAX)")
+            if waypoints:
+                changes.append((len(waypoints) - 1, v))
+            else:
+                cruise = v
+        else:
+            return f"item {it.seq}: command {it.command} is not supported (NAV_WAYPOINT, " \
+                   "DO_CHANGE_SPEED)"
+    if len(waypoints) < 2:
+        return f"a mission needs at least 2 waypoints, got {len(waypoints)}"
+    if not 0.0 < cruise <= vmax:
+        return f"speed {cruise:g} m/s outside (0, {vmax:g}] (MIS_SPEED_MAX)"
+    try:
+        path = SplinePath(waypoints)
+        speed = MissionSpeed.at_waypoints(path, cruise, changes, blend=values["MIS_BLEND"],
+                                          end_ramp=values["MIS_END_RAMP"])
+    except ValueError as e:
+        return str(e)
+    # Assumption 1: v_s divides by |r_d^rho|, which must stay away from zero
+    bound, where = path.min_tangent_norm()
+    if bound < values["PTH_MIN_DRHO"] or bound < 0.05:
+        return (f"the spline's tangent |r_d^rho| falls to {max(bound, 0.0):.3g} near "
+                f"rho={where:.3g} m: waypoints turn back too sharply")
+    # centripetal demand s^2 |r''| / |r'|^2 against the tilt limit g tan(LIM_TILT)
+    smax = max([cruise] + [v for _, v in changes])
+    accel = smax * smax * path.max_curvature_accel() / (bound * bound)
+    amax = values["MAN_G"] * math.tan(values["LIM_TILT"])
+    if accel > amax:
+        return (f"turns need up to {accel:.3g} m/s^2 of lateral acceleration at "
+                f"{smax:g} m/s, more than g tan(LIM_TILT) = {amax:.3g}: slow down or "
+                "smooth the path")
+    return MissionPlan(path, speed, tuple(seqs), tuple(items))
