@@ -185,6 +185,53 @@ def cmd_sitl(args: argparse.Namespace) -> int:
     return code
 
 
+def load_log(path: Path) -> dict[str, list[float]]:
+    """Telemetry columns from a telemetry.csv, or from a .tlog's DEBUG_FLOAT_ARRAY "maneuver"
+    rows (what gcs record and gcs sitl ask the firmware to stream). Raises UsageError."""
+    from groundstation import telemetry
+
+    if not path.exists():
+        raise UsageError(f"{path}: no such file")
+    if path.suffix == ".csv":
+        try:
+            return telemetry.read_csv(path)
+        except (ValueError, OSError) as e:
+            raise UsageError(str(e)) from None
+    from pymavlink import mavutil
+
+    try:
+        mlog = mavutil.mavlink_connection(str(path), dialect="common")
+    except Exception as e:  # noqa: BLE001 - pymavlink raises many kinds on a bad file
+        raise UsageError(f"{path}: cannot read as a .tlog: {e}") from None
+    rows: dict[float, tuple[float, ...]] = {}
+    while True:
+        try:
+            m = mlog.recv_match(type="DEBUG_FLOAT_ARRAY")
+        except Exception:  # noqa: BLE001 - a truncated tail ends the log
+            break
+        if m is None:
+            break
+        if m.name.rstrip("\0") == "maneuver":
+            row = tuple(float(x) for x in m.data[:len(telemetry.COLUMNS)])
+            rows[row[0]] = row
+    if not rows:
+        raise UsageError(f"{path}: no telemetry rows (DEBUG_FLOAT_ARRAY 'maneuver') in it")
+    ordered = [rows[t] for t in sorted(rows)]
+    return {c: [r[i] for r in ordered] for i, c in enumerate(telemetry.COLUMNS)}
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from groundstation import figures
+
+    path = Path(args.log)
+    cols = load_log(path)
+    out = Path(args.out) if args.out else path.parent
+    out.mkdir(parents=True, exist_ok=True)
+    paths = figures.draw_all(cols, args.mass, out)
+    print(f"{len(cols['t'])} rows from {path}: " + ", ".join(str(p) for p in paths))
+    return 0
+
+
 def cmd_scenarios(args: argparse.Namespace) -> int:
     for name in builtin_names():
         sc = load_scenario(name)
@@ -232,6 +279,13 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--gcs-port", type=int, default=14550, help="firmware ground-station port")
     st.add_argument("--api-port", type=int, default=14540, help="firmware API port")
     st.set_defaults(func=cmd_sitl)
+
+    pl = sub.add_parser("plot", help="redraw Figures 3-6 from a telemetry.csv or a .tlog")
+    pl.add_argument("log", help="telemetry.csv or flight.tlog")
+    pl.add_argument("--out", help="directory for fig3.png .. fig6.png (default: the log's)")
+    pl.add_argument("--mass", type=_positive("--mass"), default=None,
+                    help="the true mass [kg], to draw |k~|^2 in Figure 3")
+    pl.set_defaults(func=cmd_plot)
 
     sc = sub.add_parser("scenarios", help="list the built-in scenarios")
     sc.set_defaults(func=cmd_scenarios)

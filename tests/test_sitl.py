@@ -107,6 +107,15 @@ def test_sitl_lockstep_deterministic_and_matches_simulate(tmp_path):
         types.add(m.get_type())
     assert {"HEARTBEAT", "PARAM_VALUE", "COMMAND_ACK", "LOCAL_POSITION_NED"} <= types
 
+    # gcs plot redraws the figures from the tlog's streamed rows and from the CSV
+    for log, where in ((runs[0] / "flight.tlog", tmp_path / "p_tlog"),
+                       (runs[0] / "telemetry.csv", tmp_path / "p_csv")):
+        r = run_gcs("plot", str(log), "--out", str(where), "--mass", "2")
+        assert r.returncode == 0, r.stderr
+        assert all((where / f"fig{i}.png").stat().st_size > 0 for i in (3, 4, 5, 6))
+    r = run_gcs("plot", str(tmp_path / "missing.csv"))
+    assert r.returncode == 2 and "no such file" in r.stderr
+
 
 def _start_sitl(tmp_path, ports, duration="60"):
     env = dict(os.environ)
