@@ -472,6 +472,10 @@ class WatchState:
         self.named: dict[str, float] = {}
         self.thrust: float | None = None
         self.drop_pct: float | None = None
+        self.att: tuple[float, float, float] | None = None  # NED Euler angles [rad]
+        self.att_d: tuple[float, float, float] | None = None
+        self.mission: tuple[int, int, int] | None = None  # (seq, total, mission_state)
+        self.reached: int | None = None
         self.last_hb = -math.inf
         self._stamps: list[float] = []
 
@@ -493,7 +497,16 @@ class WatchState:
             name = msg.name.decode() if isinstance(msg.name, bytes) else msg.name
             self.named[name.split("\x00", 1)[0]] = float(msg.value)
         elif t == "ATTITUDE_TARGET":
+            from fcu.frames import euler_from_quat
+
             self.thrust = float(msg.thrust)
+            self.att_d = euler_from_quat(msg.q)
+        elif t == "ATTITUDE":
+            self.att = (msg.roll, msg.pitch, msg.yaw)
+        elif t == "MISSION_CURRENT":
+            self.mission = (msg.seq, getattr(msg, "total", 0), getattr(msg, "mission_state", 0))
+        elif t == "MISSION_ITEM_REACHED":
+            self.reached = msg.seq
         elif t == "SYS_STATUS":
             self.drop_pct = msg.drop_rate_comm / 100.0 if msg.drop_rate_comm >= 0 else None
 
@@ -515,6 +528,19 @@ class WatchState:
             err = math.dist(self.r, self.r_d)
         n = self.named
         rho_dot = n["v_s"] - n["w_s"] if "v_s" in n and "w_s" in n else None
+        att_err = None
+        if self.att is not None and self.att_d is not None:
+            d = [a - b for a, b in zip(self.att, self.att_d)]
+            d[2] = (d[2] + math.pi) % (2 * math.pi) - math.pi
+            att_err = math.sqrt(sum(x * x for x in d))
+        states = {1: "not started", 2: "active", 3: "paused", 4: "complete"}
+        if self.mission is None or self.mission[1] in (0, 65535):
+            mission = "none (parameter path)"
+        else:
+            seq, total, st = self.mission
+            mission = f"item {seq} of {total}, {states.get(st, '-')}"
+            if self.reached is not None:
+                mission += f", reached {self.reached}"
         since = now - self.last_hb
         armed = "-" if self.armed is None else ("ARMED" if self.armed else "disarmed")
         return [
@@ -522,11 +548,13 @@ class WatchState:
             ("r (ENU) [m]", vec(self.r)),
             ("r_d [m]", vec(self.r_d)),
             ("|r - r_d| [m]", num(err, ".4f")),
+            ("|eta - eta_d| [rad]", num(att_err, ".4f")),
             ("m_hat [kg]", num(n.get("m_hat"), ".4f")),
             ("rho", num(n.get("rho"), ".4f")),
             ("w_s / v_s [1/s]", f"{num(n.get('w_s'), '.4f')} / {num(n.get('v_s'), '.4f')}"),
             ("rho_dot [1/s]", num(rho_dot, ".4f")),
             ("thrust [0..1]", num(self.thrust)),
+            ("mission", mission),
             ("link", f"heartbeat {'-' if math.isinf(since) else f'{since:.1f} s'} ago, "
                      f"{self.rate(now):.0f} msg/s, drops "
                      f"{'-' if self.drop_pct is None else f'{self.drop_pct:.2f} %'}"),

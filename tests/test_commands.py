@@ -85,3 +85,19 @@ def test_reboot_rereads_persisted_parameters(tmp_path):
         assert any("rebooting" in t for t in c.statustexts)
         assert c.arm() == M.MAV_RESULT_ACCEPTED  # the firmware works after the reboot
         assert c.start() == M.MAV_RESULT_ACCEPTED
+
+
+def test_gcs_watch_shows_the_flight(tmp_path):
+    """gcs watch, with stdout not a terminal, prints one plain line per second."""
+    with flying_stack(tmp_path) as fw, fw.client() as c:
+        r = fw.gcs("upload", "square")
+        assert r.returncode == 0, r.stderr
+        assert c.arm() == M.MAV_RESULT_ACCEPTED and c.start() == M.MAV_RESULT_ACCEPTED
+        r = fw.gcs("watch", "--duration", "2.5")
+        assert r.returncode == 0, r.stderr
+        lines = r.stdout.strip().splitlines()
+        assert len(lines) >= 2
+        last = lines[-1]
+        for part in ("state ARMED AUTO.MISSION", "r (ENU) [m] (", "m_hat [kg] ", "mission item",
+                     "|eta - eta_d| [rad] 0.", "link heartbeat"):
+            assert part in last, last
