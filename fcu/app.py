@@ -34,6 +34,7 @@ from pathlib import Path
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu import streams, wire
+from fcu.argtypes import hostport
 from fcu.firmware import FirmwareCore
 from fcu.mavlink_link import Addr, UdpLink
 from fcu.mission import build_plan
@@ -44,13 +45,6 @@ from fcu.param_server import ParamServer, statustext_messages
 M = mavlink
 PEER_TIMEOUT_S = 10.0  # a ground station that says nothing for this long stops getting telemetry
 PLANT_TIMEOUT_S = 1.0  # SYS_STATUS health drops when no state arrived for this long (wall)
-
-
-def _hostport(text: str) -> Addr:
-    host, _, port = text.rpartition(":")
-    if not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    return host, int(port)
 
 
 class Firmware:
@@ -135,7 +129,10 @@ class Firmware:
         self.core.set_params(values)
 
     # -- missions -------------------------------------------------------------------------
-    def _validate_mission(self, items) -> str | None:
+    def _validate_mission(self, items) -> str | tuple[int, str] | None:
+        if self.core.running:  # the flying plan's items and progress must stay what they are
+            return (M.MAV_MISSION_DENIED, "mission upload refused while the maneuver runs: "
+                    "disarm first (the flying path is kept)")
         if not items:
             self._plan = None
             return None
@@ -469,7 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="fcu", description="maneuver-sitl firmware")
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--rate", type=float, default=500.0, help="control rate [Hz]")
-    ap.add_argument("--plant", type=_hostport, default=("127.0.0.1", 4560),
+    ap.add_argument("--plant", type=hostport, default=("127.0.0.1", 4560),
                     help="the sim-bridge's HOST:PORT")
     ap.add_argument("--bind", default="127.0.0.1", help="address every port binds to")
     ap.add_argument("--gcs-port", type=int, default=14550)

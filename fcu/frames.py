@@ -44,6 +44,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from fcu.control.kinematics import rotation
+
 __all__ = [
     "Mat3",
     "Q_ENU_TO_NED",
@@ -152,20 +154,9 @@ def frd_to_flu(v: Sequence[float]) -> Vec3:
 
 
 def rotation_matrix(phi: float, theta: float, psi: float) -> Mat3:
-    """Body->world rotation matrix ``R(eta) = Rz(psi) Ry(theta) Rx(phi)`` (ZYX), row-major.
-
-    Angles in [rad]. This is the paper's ``R(eta)``; with ENU/FLU angles it maps FLU body
-    vectors to ENU world vectors, with NED/FRD angles it maps FRD to NED. Column ``i`` is body
-    axis ``i`` expressed in world coordinates.
-    """
-    cphi, sphi = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
-    cpsi, spsi = math.cos(psi), math.sin(psi)
-    return (
-        (cth * cpsi, sphi * sth * cpsi - cphi * spsi, cphi * sth * cpsi + sphi * spsi),
-        (cth * spsi, sphi * sth * spsi + cphi * cpsi, cphi * sth * spsi - sphi * cpsi),
-        (-sth, sphi * cth, cphi * cth),
-    )
+    """The paper's R(eta) = Rz(psi) Ry(theta) Rx(phi), body (FLU) to world (ENU); the same
+    formula maps FRD to NED for MAVLink's Euler angles."""
+    return rotation(phi, theta, psi)
 
 
 def euler_enu_to_ned(phi: float, theta: float, psi: float) -> Vec3:

@@ -105,17 +105,24 @@ def build_plan(items: list[MissionItem], values: dict[str, float]) -> MissionPla
                                           end_ramp=values["MIS_END_RAMP"])
     except ValueError as e:
         return str(e)
+    def near(rho: float) -> str:  # the mission item of the waypoint closest along the path
+        k = min(range(len(seqs)), key=lambda i: abs(path.knots[i] - rho))
+        return f"near item {seqs[k]} (waypoint {k}, rho = {rho:.3g} m)"
+
     # Assumption 1: v_s divides by |r_d^rho|, which must stay away from zero
     bound, where = path.min_tangent_norm()
     if bound < values["PTH_MIN_DRHO"] or bound < 0.05:
-        return (f"the spline's tangent |r_d^rho| falls to {max(bound, 0.0):.3g} near "
-                f"rho={where:.3g} m: waypoints turn back too sharply")
-    # centripetal demand s^2 |r''| / |r'|^2 against the tilt limit g tan(LIM_TILT)
+        return (f"the spline's tangent |r_d^rho| falls to {max(bound, 0.0):.3g} "
+                f"{near(where)}: the waypoints turn back too sharply")
+    # centripetal demand s^2 |r''| / |r'|^2 against the tilt limit g tan(LIM_TILT); |r''| is
+    # largest at a knot (it is linear on each segment)
     smax = max([cruise] + [v for _, v in changes])
-    accel = smax * smax * path.max_curvature_accel() / (bound * bound)
+    curv = [math.sqrt(sum(c * c for c in path.eval(k)[2])) for k in path.knots]
+    worst = max(range(len(curv)), key=curv.__getitem__)
+    accel = smax * smax * curv[worst] / (bound * bound)
     amax = values["MAN_G"] * math.tan(values["LIM_TILT"])
     if accel > amax:
         return (f"turns need up to {accel:.3g} m/s^2 of lateral acceleration at "
-                f"{smax:g} m/s, more than g tan(LIM_TILT) = {amax:.3g}: slow down or "
-                "smooth the path")
+                f"{smax:g} m/s {near(path.knots[worst])}, more than g tan(LIM_TILT) = "
+                f"{amax:.3g}: slow down or smooth the path")
     return MissionPlan(path, speed, tuple(seqs), tuple(items))

@@ -28,12 +28,11 @@ as they are (whether they are acceptable is the caller's business).
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from fcu.atomic import atomic_write_bytes
 from fcu.params import BY_NAME
 
 MAV_PARAM_TYPE_INT32 = 6
@@ -117,35 +116,6 @@ def format_params(values: Mapping[str, float], sysid: int = 1, compid: int = 1) 
             raise ValueError(f"{name}: {e}") from None
         lines.append(f"{sysid}\t{compid}\t{name}\t{text}\t{ptype}")
     return "\n".join(lines) + "\n"
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder, fsync and rename, so
-    the file is either the old one or the complete new one."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    try:  # make the rename itself durable
-        dfd = os.open(path.parent, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(dfd)
-    except OSError:
-        pass
-    finally:
-        os.close(dfd)
 
 
 def write_params(path: Path | str, values: Mapping[str, float], sysid: int = 1,

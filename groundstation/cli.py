@@ -11,11 +11,12 @@ Exit codes: 0 success, 2 bad input (the message names what is wrong; nothing is 
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path
 
+from fcu.argtypes import nonnegative as _nonnegative
+from fcu.argtypes import positive as _positive
 from groundstation.client import ClientError
 from groundstation.scenario import ScenarioError, builtin_names, load_scenario
 
@@ -24,32 +25,6 @@ EXIT_BAD_INPUT = 2
 
 class UsageError(Exception):
     """A command-line value is unusable."""
-
-
-def _positive(name: str):
-    def parse(text: str) -> float:
-        try:
-            x = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(x) or x <= 0.0:
-            raise argparse.ArgumentTypeError(f"{name} must be a positive number, got {text!r}")
-        return x
-
-    return parse
-
-
-def _nonnegative(name: str):
-    def parse(text: str) -> float:
-        try:
-            x = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(x) or x < 0.0:
-            raise argparse.ArgumentTypeError(f"{name} must be >= 0, got {text!r}")
-        return x
-
-    return parse
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

@@ -39,6 +39,7 @@ from typing import BinaryIO
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu.mavlink_link import Addr, UdpLink
+from fcu.param_server import f32, int32_to_wire
 from fcu.params import BY_NAME
 
 M = mavlink
@@ -64,19 +65,6 @@ class ClientError(Exception):
 
 
 # -- wire values ----------------------------------------------------------------------------
-def f32(x: float) -> float:
-    """``x`` rounded to the nearest float32 (what a MAVLink float field carries)."""
-    try:
-        return struct.unpack("<f", struct.pack("<f", x))[0]
-    except OverflowError:
-        return math.copysign(math.inf, x)
-
-
-def int32_to_wire(v: int) -> float:
-    """PX4's bytewise INT32 encoding: the float whose float32 bytes are ``v``'s int32 bytes."""
-    return struct.unpack("<f", struct.pack("<i", v))[0]
-
-
 def decode_param_value(value: float, param_type: int) -> float:
     """The value a PARAM_VALUE carries: bytewise-decoded for the integer types up to 32 bits
     (an ``int``), the float itself otherwise."""

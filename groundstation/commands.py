@@ -27,8 +27,6 @@ import argparse
 import difflib
 import fnmatch
 import math
-import os
-import shutil
 import sys
 import tempfile
 import time
@@ -36,6 +34,8 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+from fcu.argtypes import hostport, int_range, positive
+from fcu.atomic import atomic_copy
 from groundstation.client import (
     DEFAULT_ADDR,
     ClientError,
@@ -65,37 +65,6 @@ def _usage_error(message: str) -> Exception:
     from groundstation.cli import UsageError
 
     return UsageError(message)
-
-
-# -- argument types -------------------------------------------------------------------------
-def _hostport(text: str) -> tuple[str, int]:
-    host, _, port = text.rpartition(":")
-    if not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    return host, int(port)
-
-
-def _sysid(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--sysid must be an integer, got {text!r}") from None
-    if not 1 <= v <= 255:
-        raise argparse.ArgumentTypeError(f"--sysid must be within [1, 255], got {v}")
-    return v
-
-
-def _positive(name: str):
-    def parse(text: str) -> float:
-        try:
-            x = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(x) or x <= 0.0:
-            raise argparse.ArgumentTypeError(f"{name} must be a positive number, got {text!r}")
-        return x
-
-    return parse
 
 
 # -- shared helpers -------------------------------------------------------------------------
@@ -376,24 +345,6 @@ def sorted_rows(rows: Iterable[tuple[float, ...]]) -> list[tuple[float, ...]]:
     return [by_t[t] for t in sorted(by_t)]
 
 
-def _copy_atomic(src: Any, path: Path) -> None:
-    """Copy the open binary file ``src`` to ``path`` via a temporary file and rename."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            src.seek(0)
-            shutil.copyfileobj(src, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
 def cmd_record(args: argparse.Namespace) -> int:
     """``gcs record --out DIR``: telemetry.csv and flight.tlog of what the vehicle streams."""
     from groundstation import telemetry
@@ -429,7 +380,7 @@ def cmd_record(args: argparse.Namespace) -> int:
                 pass
         table = sorted_rows(rows)
         out.mkdir(parents=True, exist_ok=True)
-        _copy_atomic(tlog, out / "flight.tlog")
+        atomic_copy(tlog, out / "flight.tlog")
     if not table:
         print(f"gcs: warning: no maneuver telemetry received ({received} messages in "
               f"{out / 'flight.tlog'}); is the maneuver running?", file=sys.stderr)
@@ -621,12 +572,13 @@ def _watch_live(state: WatchState, pump: Any, last_text: Any, end: float, where:
 def _common() -> argparse.ArgumentParser:
     c = argparse.ArgumentParser(add_help=False)
     g = c.add_argument_group("vehicle link")
-    g.add_argument("--connect", type=_hostport, default=None, metavar="HOST:PORT",
+    g.add_argument("--connect", type=hostport, default=None, metavar="HOST:PORT",
                    help="the vehicle's ground-station port (default 127.0.0.1:14550 for "
                    "--sysid 1, 14550 + sysid - 1 for the others, as gcs sitl --vehicles "
                    "numbers them)")
-    g.add_argument("--sysid", type=_sysid, default=1, help="the vehicle's system id (default 1)")
-    g.add_argument("--timeout", type=_positive("--timeout"), default=3.0, metavar="S",
+    g.add_argument("--sysid", type=int_range("--sysid", 1, 255), default=1,
+                   help="the vehicle's system id (default 1)")
+    g.add_argument("--timeout", type=positive("--timeout"), default=3.0, metavar="S",
                    help="seconds to wait for the vehicle's answers (default 3)")
     return c
 
@@ -680,14 +632,14 @@ def add_parsers(sub: Any) -> None:
     rp = sub.add_parser("record", parents=[common],
                         help="record telemetry.csv and flight.tlog from the vehicle")
     rp.add_argument("--out", required=True, help="output directory")
-    rp.add_argument("--duration", type=_positive("--duration"), metavar="S",
+    rp.add_argument("--duration", type=positive("--duration"), metavar="S",
                     help="wall seconds to record (default: until Ctrl-C)")
-    rp.add_argument("--rate", type=_positive("--rate"), default=100.0, metavar="HZ",
+    rp.add_argument("--rate", type=positive("--rate"), default=100.0, metavar="HZ",
                     help="telemetry rows per second of flight (default 100)")
     rp.set_defaults(func=cmd_record)
 
     wp = sub.add_parser("watch", parents=[common], help="a live view of the vehicle")
-    wp.add_argument("--duration", type=_positive("--duration"), metavar="S",
+    wp.add_argument("--duration", type=positive("--duration"), metavar="S",
                     help="seconds to watch (default: until Ctrl-C)")
     wp.set_defaults(func=cmd_watch)
 

@@ -16,33 +16,15 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+from fcu.atomic import atomic_write_bytes
 from fcu.onboard_log import COLUMNS
 
+__all__ = ["COLUMNS", "atomic_write_bytes", "csv_bytes", "read_csv", "summary", "write_csv"]
+
 IDX = {c: i for i, c in enumerate(COLUMNS)}
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder, fsync and rename, so
-    the file is either the old one or complete."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 def csv_bytes(rows: Iterable[Sequence[float]]) -> bytes:

@@ -16,12 +16,23 @@ MAVProxy output relied on (MAVProxy 1.8.75, pymavlink 2.4.x):
   STATUSTEXT -> ``AP: <text>``, ``Failed to set NAME to VALUE (invalid returned value OLD)``,
   ``Got COMMAND_ACK: <COMMAND without MAV_CMD_>: ACCEPTED``, ``ARMED`` / ``DISARMED``,
   ``status TYPE`` -> ``COUNT: TYPE {field : value, ...}``, ``link`` -> ``link 1 OK (... N% loss``.
+  Missions (MAVProxy's wp module): ``wp load FILE`` -> ``Loaded N waypoints from FILE``,
+  ``Loaded N waypoints in T s``, ``Sent all N waypoints``, then the vehicle's MISSION_ACK as
+  ``Got MISSION_ACK: TYPE_MISSION: ACCEPTED`` (or ``INVALID``); ``wp list`` -> ``Requesting N
+  waypoints t=...``, one ``CMD FRAME LAT LON ALT p1=.. p2=.. p3=.. p4=.. cur=C auto=A`` line per
+  item (lat/lon %.10f), ``Saved N waypoints to FILE``; MISSION_CURRENT with a new seq ->
+  ``waypoint SEQ`` (the wpupdates setting); MISSION_ITEM_REACHED prints nothing (only
+  ``status MISSION_ITEM_REACHED`` shows it); ``status NAMED_VALUE_FLOAT*`` -> one line per name.
+  MAVProxy converts lat/lon to MISSION_ITEM_INT with int(deg * 1e7): truncation, not rounding.
 Commands: ``param fetch|show|set``, ``arm throttle``, ``disarm``, ``long MISSION_START``,
-``long SET_MESSAGE_INTERVAL <msgid> <us>``, ``status LOCAL_POSITION_NED``, ``link``; quit = EOF.
+``long SET_MESSAGE_INTERVAL <msgid> <us>``, ``status LOCAL_POSITION_NED``, ``link``,
+``wp load|list``, ``status MISSION_CURRENT|MISSION_ITEM_REACHED|ATTITUDE|NAMED_VALUE_FLOAT*``;
+quit = EOF.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import shutil
@@ -37,8 +48,12 @@ import pytest
 from pymavlink import mavutil
 
 from fcu import params as P
+from fcu.frames import enu_to_geodetic
+from fcu.mission_server import MissionItem
 from fcu.param_server import f32, int32_to_wire, wire_to_int32
 from fcu.params_file import MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32, read_entries
+from groundstation.client import VehicleClient
+from groundstation.mission_client import download_mission
 
 ROOT = Path(__file__).resolve().parent.parent
 M = mavutil.mavlink
@@ -372,6 +387,71 @@ def _file_entry(sitl: Sitl, name: str):
     return entries.get(name)
 
 
+# -- missions in MAVProxy's QGC WPL 110 files -------------------------------------------------
+DEFAULTS = {p.name: p.default for p in P.PARAMS}
+HOME_LAT = DEFAULTS["HOME_LAT_E7"] * 1e-7
+HOME_LON = DEFAULTS["HOME_LON_E7"] * 1e-7
+HOME_ALT = DEFAULTS["HOME_ALT"]
+#: A 2 m square at 1 m above home, corners (east, north) [m], flown after home 1 m up.
+SQUARE = [(1.0, -1.0), (1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0)]
+#: 2 m east, then straight back west to 5 cm from home: the spline's tangent vanishes.
+REVERSAL = [(2.0, 0.0), (0.05, 0.0)]
+# wp list: "CMD FRAME LAT LON ALT p1=.. p2=.. p3=.. p4=.. cur=C auto=A"
+WP_LINE_RE = re.compile(rf"^(\d+) (\d+) {NUM} {NUM} {NUM} p1={NUM} p2={NUM} p3={NUM} p4={NUM} "
+                        r"cur=(\d+) auto=(\d+)$")
+
+
+def _mission_rows(corners: list[tuple[float, float]]) -> list[tuple[int, int, str, str, float]]:
+    """QGC WPL rows (current, frame, lat, lon, alt): row 0 at home in MAV_FRAME_GLOBAL at
+    HOME_ALT + 1 (MAVProxy uploads it as item 0), then the corners 1 m above home in
+    MAV_FRAME_GLOBAL_RELATIVE_ALT; lat/lon as the file's text."""
+    rows = [(1, M.MAV_FRAME_GLOBAL, f"{HOME_LAT:.10f}", f"{HOME_LON:.10f}", HOME_ALT + 1.0)]
+    for e, n in corners:
+        lat, lon, _ = enu_to_geodetic(e, n, 1.0, HOME_LAT, HOME_LON, 0.0)
+        rows.append((0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, f"{lat:.10f}", f"{lon:.10f}", 1.0))
+    return rows
+
+
+def _write_wpl(path: Path, rows) -> Path:
+    lines = ["QGC WPL 110"]
+    for seq, (cur, frame, lat, lon, alt) in enumerate(rows):
+        lines.append(f"{seq}\t{cur}\t{frame}\t{M.MAV_CMD_NAV_WAYPOINT}\t0\t0\t0\t0\t{lat}\t{lon}"
+                     f"\t{alt}\t1")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _e7(text: str) -> int:
+    """What MAVProxy sends for a lat/lon from a file: int(deg * 1e7), truncated."""
+    return int(float(text) * 1.0e7)
+
+
+def _expected_items(rows) -> list[MissionItem]:
+    """The MISSION_ITEM_INTs MAVProxy uploads for ``rows``."""
+    return [MissionItem(seq, frame, M.MAV_CMD_NAV_WAYPOINT, cur, 1, 0.0, 0.0, 0.0, 0.0,
+                        _e7(lat), _e7(lon), alt)
+            for seq, (cur, frame, lat, lon, alt) in enumerate(rows)]
+
+
+def _download_ours(sitl: Sitl) -> list[MissionItem]:
+    """The firmware's mission via our own ground-station client on the API port."""
+    with VehicleClient("127.0.0.1", sitl.api_port) as vc:
+        return download_mission(vc)
+
+
+def _status_fields(mp: MAVProxy, pattern: str, timeout: float = 5.0) -> tuple[int, dict]:
+    """``status TYPE``: (count, {field: text}) of the newest TYPE MAVProxy has."""
+    mp.send(f"status {pattern}")
+    m = mp.expect(rf"^(\d+): {pattern} \{{(.*)\}}$", timeout)
+    return int(m.group(1)), dict(kv.split(" : ", 1) for kv in m.group(2).split(", "))
+
+
+@pytest.fixture(scope="module")
+def square(work):
+    rows = _mission_rows(SQUARE)
+    return _write_wpl(work / "square.waypoints", rows), rows
+
+
 # -- tests ----------------------------------------------------------------------------------
 def test_sees_vehicle_and_px4_mode(mp, sitl):
     try:
@@ -510,6 +590,171 @@ def test_flight_position_agrees(mp, client, sitl):
             assert seen[k] == getattr(held, k), k
     finally:
         gcs_client.close()
+
+
+def test_mission_upload(mp, sitl, square):
+    path, rows = square
+    start = mp.mark()
+    mp.send(f"wp load {path}")
+    n = len(rows)
+    mp.expect(rf"^Loaded {n} waypoints from {re.escape(str(path))}$", 5)
+    mp.expect(rf"^Loaded {n} waypoints in [\d.]+s$", 10, since=start)  # last item requested
+    mp.expect(rf"^Sent all {n} waypoints$", 5, since=start)
+    m = mp.expect(rf"^AP: mission: {n} waypoints, ([\d.]+) m of path; flown from the next "
+                  r"start$", 5, since=start)
+    mp.expect(r"^Got MISSION_ACK: TYPE_MISSION: ACCEPTED$", 5, since=start)
+    # chord length: home -> first corner sqrt(2) m, then three 2 m sides
+    assert abs(float(m.group(1)) - (math.sqrt(2.0) + 6.0)) < 0.1, m.group(0)
+    assert not any("refused" in line for line in mp.transcript[start:]), mp.tail()
+
+
+def test_mission_download(mp, sitl, square):
+    path, rows = square
+    start = mp.mark()
+    mp.send("wp list")
+    mp.expect(rf"^Requesting {len(rows)} waypoints t=", 5)
+    mp.expect(rf"^Saved {len(rows)} waypoints to ", 10, since=start)
+    listed = [m for line in mp.transcript[start:] if (m := WP_LINE_RE.match(line))]
+    assert len(listed) == len(rows), mp.tail()
+    ours = _download_ours(sitl)
+    assert ours == _expected_items(rows), "\n".join(map(str, ours))
+    for m, (cur, frame, lat, lon, alt), item in zip(listed, rows, ours):
+        assert (int(m.group(1)), int(m.group(2))) == (M.MAV_CMD_NAV_WAYPOINT, frame), m.group(0)
+        assert abs(float(m.group(3)) - float(lat)) <= 1.0001e-7, (m.group(0), lat)
+        assert abs(float(m.group(4)) - float(lon)) <= 1.0001e-7, (m.group(0), lon)
+        assert float(m.group(5)) == alt
+        assert [float(m.group(i)) for i in range(6, 10)] == [0.0] * 4
+        assert (int(m.group(10)), int(m.group(11))) == (cur, 1)
+        # MAVProxy shows exactly what the firmware stores (degrees * 1e7 ints)
+        assert m.group(3) == f"{item.x * 1e-7:.10f}" and m.group(4) == f"{item.y * 1e-7:.10f}"
+
+
+def test_mission_refused_keeps_old(mp, sitl, square, work):
+    rows = _mission_rows(REVERSAL)
+    path = _write_wpl(work / "reversal.waypoints", rows)
+    start = mp.mark()
+    mp.send(f"wp load {path}")
+    mp.expect(rf"^Loaded {len(rows)} waypoints from ", 5)
+    mp.expect(r"^Got MISSION_ACK: TYPE_MISSION: INVALID$", 10, since=start)
+    # a STATUSTEXT longer than 50 characters, sent in chunks and reassembled by MAVProxy
+    mp.expect(r"^AP: mission refused: the spline's tangent \|r_d\^rho\| falls to [\d.e-]+ near "
+              r"rho=[\d.]+ m: waypoints turn back too sharply$", 5, since=start)
+    assert not any(line.startswith("AP: mission: ") for line in mp.transcript[start:])
+    # the square stays, for our client and for MAVProxy
+    assert _download_ours(sitl) == _expected_items(square[1])
+    mp.send("wp list")
+    mp.expect(rf"^Requesting {len(square[1])} waypoints t=", 5)
+    mp.expect(rf"^Saved {len(square[1])} waypoints to ", 10)
+
+
+def test_mission_flight_progress(mp, client, sitl, square):
+    n = len(square[1])
+    start = mp.mark()
+    mp.send("arm throttle")
+    mp.expect(r"^Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED$", 5)
+    mp.expect(r"^ARMED$", 5, since=start)
+    try:
+        start = mp.mark()
+        mp.send("long MISSION_START")
+        mp.expect(r"^Got COMMAND_ACK: MISSION_START: ACCEPTED$", 5)
+        mp.expect(r"^AP: maneuver started$", 5, since=start)
+        # MISSION_CURRENT's seq moving on is MAVProxy's "waypoint SEQ"; our STATUSTEXT names
+        # the waypoint reached (MISSION_ITEM_REACHED itself prints nothing in MAVProxy)
+        mp.expect(r"^AP: reached waypoint 0 \(item 0\)$", 10, since=start)
+        mp.expect(r"^waypoint 1$", 10, since=start)
+        mp.expect(r"^AP: reached waypoint 1 \(item 1\)$", 20, since=start)
+        mp.expect(r"^waypoint 2$", 10, since=start)
+        mp.expect(r"^Mode MISSION$", 5, since=start)
+        _, reached = _status_fields(mp, "MISSION_ITEM_REACHED")
+        assert int(reached["seq"]) >= 1, reached
+
+        mp.expect(r"^AP: mission complete: holding at the last waypoint$", 30, since=start)
+        waypoints = [int(m.group(1)) for line in mp.transcript[start:]
+                     if (m := re.match(r"^waypoint (\d+)$", line))]
+        assert waypoints == list(range(1, n)), waypoints
+        for i in range(n):
+            mp.expect(rf"^AP: reached waypoint {i} \(item {i}\)$", 5, since=start)
+
+        def complete():
+            cur = _status_fields(mp, "MISSION_CURRENT")[1]
+            return cur if int(cur["mission_state"]) == M.MISSION_STATE_COMPLETE else None
+        cur = wait_for(complete, 5, 0.2)
+        assert cur, mp.tail()
+        assert (int(cur["seq"]), int(cur["total"])) == (n - 1, n), cur
+        assert int(_status_fields(mp, "MISSION_ITEM_REACHED")[1]["seq"]) == n - 1
+        # holding near the last corner (east -1, north -1, up 1; NED x = north, y = east):
+        # "reached" is rho within MIS_REACH of the knot, plus the tracking error
+        pos = _status_position(mp)
+        e, nn = SQUARE[-1]
+        assert abs(pos["x"] - nn) < 0.25 and abs(pos["y"] - e) < 0.25 \
+            and abs(pos["z"] + 1.0) < 0.25, pos
+    except BaseException:
+        mp.send("disarm")  # the next test (telemetry while holding, then disarm) cannot run
+        raise
+
+
+def _status_all(mp: MAVProxy, pattern: str, n: int, timeout: float = 2.0) -> list[dict]:
+    """``status PATTERN``: the fields of every ``COUNT: TYPE {...}`` line printed (waits for
+    ``n`` lines at most ``timeout`` s; MAVProxy prints nothing for a type it has not seen)."""
+    start = mp.mark()
+    mp.send(f"status {pattern}")
+    rx = re.compile(r"^\d+: [A-Z_0-9]+ \{(.*)\}$")
+
+    def lines():
+        got = [m for line in mp.transcript[start:] if (m := rx.match(line))]
+        return got if len(got) >= n else None
+    wait_for(lines, timeout)
+    return [dict(kv.split(" : ", 1) for kv in m.group(1).split(", "))
+            for line in mp.transcript[start:] if (m := rx.match(line))]
+
+
+def test_telemetry_in_status(mp, client, sitl):
+    # holding at the end of the mission (the maneuver still runs: NAMED_VALUE_FLOAT is only
+    # sent while it does). ATTITUDE (30) and NAMED_VALUE_FLOAT (251) were switched off on
+    # this link: on at 10 Hz of firmware time for this test, off again after it.
+    try:
+        t0 = client.position().time_boot_ms
+        for mid in (30, 251):
+            mp.send(f"long SET_MESSAGE_INTERVAL {mid} 100000")
+            mp.expect(r"^Got COMMAND_ACK: SET_MESSAGE_INTERVAL: ACCEPTED$", 5)
+
+        def fresh_attitude():
+            got = _status_all(mp, "ATTITUDE", 1, 1.0)
+            return got[0] if got and int(got[0]["time_boot_ms"]) > t0 else time.sleep(0.1)
+        att = wait_for(fresh_attitude, 10)
+        assert att, f"no ATTITUDE after {t0} ms in MAVProxy\n{mp.tail()}"
+        assert set(att) == {"time_boot_ms", "roll", "pitch", "yaw", "rollspeed", "pitchspeed",
+                            "yawspeed"}, att
+        v = {k: float(x) for k, x in att.items()}
+        assert all(math.isfinite(x) for x in v.values()), att
+        assert abs(v["roll"]) < 0.2 and abs(v["pitch"]) < 0.2, att  # holding: near level
+        assert abs(v["yaw"]) <= math.pi, att
+        assert max(abs(v[k]) for k in ("rollspeed", "pitchspeed", "yawspeed")) < 1.0, att
+
+        names = ("m_hat", "rho", "w_s", "v_s")
+
+        def fresh_named():  # one line per name (NAMED_VALUE_FLOAT[name]) with the pattern's *
+            got = {f["name"]: f for f in _status_all(mp, "NAMED_VALUE_FLOAT*", len(names))}
+            ok = all(k in got and int(got[k]["time_boot_ms"]) > t0 for k in names)
+            return got if ok else time.sleep(0.1)
+        named = wait_for(fresh_named, 10)
+        assert named, f"no NAMED_VALUE_FLOAT {names} after {t0} ms\n{mp.tail()}"
+        val = {k: float(named[k]["value"]) for k in names}
+        assert all(math.isfinite(x) for x in val.values()), val
+        assert 0.1 < val["m_hat"] < 100.0, val  # the mass estimate [kg]
+        # every waypoint reached: rho is within MIS_REACH of the last knot (the path's length)
+        length = math.sqrt(2.0) + 6.0
+        assert length - 0.2 < val["rho"] < length + 0.1, val
+        assert 0.0 <= val["v_s"] < 0.1, val  # holding: the speed assignment ramped to zero
+    finally:
+        for mid in (30, 251):
+            mp.send(f"long SET_MESSAGE_INTERVAL {mid} -1")
+            mp.expect(r"^Got COMMAND_ACK: SET_MESSAGE_INTERVAL: ACCEPTED$", 5)
+        start = mp.mark()
+        mp.send("disarm")
+        mp.expect(r"^Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED$", 5)
+        mp.expect(r"^DISARMED$", 5, since=start)
+        mp.expect(r"^Mode LOITER$", 5, since=start)
 
 
 def test_link_sequence_numbers(mp, client):

@@ -1,0 +1,57 @@
+"""Command-line value types shared by ``fcu``, ``sim-bridge`` and ``gcs``: each parses one
+option value or raises argparse.ArgumentTypeError with a message naming what is wrong."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+
+def hostport(text: str) -> tuple[str, int]:
+    """``HOST:PORT`` -> (host, port)."""
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+def number(name: str, lo: float = -math.inf, lo_open: bool = False) -> Callable[[str], float]:
+    """A finite float >= lo (> lo with ``lo_open``); ``name`` is the option, for the message."""
+    def parse(text: str) -> float:
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(x) or x < lo or (lo_open and x == lo):
+            what = ("a positive number" if lo == 0.0 and lo_open else
+                    ">= 0" if lo == 0.0 else f"a finite number above {lo:g}" if lo_open else
+                    f"a finite number >= {lo:g}" if math.isfinite(lo) else "finite")
+            raise argparse.ArgumentTypeError(f"{name} must be {what}, got {text!r}")
+        return x
+
+    return parse
+
+
+def positive(name: str) -> Callable[[str], float]:
+    """A finite float > 0."""
+    return number(name, 0.0, lo_open=True)
+
+
+def nonnegative(name: str) -> Callable[[str], float]:
+    """A finite float >= 0."""
+    return number(name, 0.0)
+
+
+def int_range(name: str, lo: int, hi: int) -> Callable[[str], int]:
+    """An integer within [lo, hi]."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{name} must be within [{lo}, {hi}], got {v}")
+        return v
+
+    return parse
