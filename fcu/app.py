@@ -154,15 +154,22 @@ class Firmware:
     def _mission_progress(self) -> None:
         core = self.core
         plan = core.flying_mission
+        # MISSION_* messages name items of the stored mission: only while it is the flying one
+        # (a clear during the flight leaves the plan flying but the store empty)
+        stored = tuple(self.missions.items) == plan.items
         for seq in core.reached:
-            self.missions.reached(seq)
+            if stored:
+                self.missions.reached(seq)
             self.statustext(f"reached waypoint {plan.waypoint_seqs.index(seq)} (item {seq})",
                             M.MAV_SEVERITY_INFO)
         core.reached.clear()
         if core.next_wp < len(plan.waypoint_seqs):
-            self.missions.set_current(plan.waypoint_seqs[core.next_wp], M.MISSION_STATE_ACTIVE)
+            if stored:
+                self.missions.set_current(plan.waypoint_seqs[core.next_wp],
+                                          M.MISSION_STATE_ACTIVE)
         else:
-            self.missions.set_state(M.MISSION_STATE_COMPLETE)
+            if stored:
+                self.missions.set_state(M.MISSION_STATE_COMPLETE)
             self.statustext("mission complete: holding at the last waypoint",
                             M.MAV_SEVERITY_INFO)
 
