@@ -15,7 +15,7 @@ it blends smoothly across speed changes and goes smoothly to zero over the last 
 metres, so the vehicle comes to a hold at the last waypoint.
 
 ``build_plan`` refuses, with a reason, what the controller cannot fly: fewer than two
-waypoints, global frames, unsupported commands, consecutive duplicate waypoints, a tangent
+waypoints, unsupported frames or commands, consecutive duplicate waypoints, a tangent
 |r_d^rho| that comes near zero (v_s divides by it), a curvature demand beyond LIM_TILT, or a
 speed beyond MIS_SPEED_MAX.
 """
@@ -85,6 +85,8 @@ def build_plan(items: list[MissionItem], values: dict[str, float]) -> MissionPla
             seqs.append(it.seq)
         elif it.command == CHANGE_SPEED:
             v = it.param2
+            if it.param1 in (2.0, 3.0) or v == -1.0:  # climb/descent speed, or "no change"
+                continue
             if not math.isfinite(v) or v <= 0.0 or v > vmax:
                 return (f"item {it.seq}: speed {v:g} m/s outside (0, {vmax:g}] "
                         "(MIS_SPEED_MAX)")

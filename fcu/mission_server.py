@@ -27,7 +27,7 @@ requests for another mission type are answered MISSION_ACK MAV_MISSION_UNSUPPORT
 
 Positions of local-frame items travel as the MISSION_ITEM_INT spec says: x and y as int32
 metres * 1e4, z as a float32 in metres (``MissionItem.enu`` decodes MAV_FRAME_LOCAL_ENU and
-MAV_FRAME_LOCAL_NED; global frames are for ``validate`` to refuse).
+MAV_FRAME_LOCAL_NED; global frames are converted by fcu.mission about the home point).
 
 ``handle`` never raises on what arrives: messages for another target (not our sysid/compid and
 not 0), fields out of range and decoder oddities are answered or dropped, never propagated.

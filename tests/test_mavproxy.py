@@ -637,8 +637,9 @@ def test_mission_refused_keeps_old(mp, sitl, square, work):
     mp.expect(rf"^Loaded {len(rows)} waypoints from ", 5)
     mp.expect(r"^Got MISSION_ACK: TYPE_MISSION: INVALID$", 10, since=start)
     # a STATUSTEXT longer than 50 characters, sent in chunks and reassembled by MAVProxy
-    mp.expect(r"^AP: mission refused: the spline's tangent \|r_d\^rho\| falls to [\d.e-]+ near "
-              r"rho=[\d.]+ m: waypoints turn back too sharply$", 5, since=start)
+    # (fcu.mission.build_plan's reason; its exact wording is not MAVProxy's business)
+    mp.expect(r"^AP: mission refused: the spline's tangent \|r_d\^rho\| falls to .* turn back "
+              r"too sharply$", 5, since=start)
     assert not any(line.startswith("AP: mission: ") for line in mp.transcript[start:])
     # the square stays, for our client and for MAVProxy
     assert _download_ours(sitl) == _expected_items(square[1])

@@ -1,0 +1,410 @@
+"""Waypoint missions flown: fcu.mission.build_plan (items -> a checked spline plan or a refusal
+reason), the square scenario flown in one process (groundstation.simulate), through the real
+SITL stack (gcs sitl: progress messages in the tlog, telemetry equal to gcs simulate), and the
+mission commands against a running firmware (gcs upload / mission download|clear, a refused
+upload keeping the old mission, a flight reporting MISSION_ITEM_REACHED)."""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as M
+
+from fcu import params as ptable
+from fcu.frames import geodetic_to_enu
+from fcu.mission import MissionPlan, build_plan
+from fcu.mission_server import MissionItem
+from groundstation.client import ClientError
+from groundstation.mission_client import download_mission, upload_mission
+from groundstation.scenario import load_scenario
+from groundstation.simulate import run_closed_loop
+from groundstation.telemetry import COLUMNS, read_csv
+from tests.conftest import run_gcs
+from tests.stack import flying_stack
+
+WP, SPEED = M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_DO_CHANGE_SPEED
+SQUARE = [(0.0, 0.0, 1.0), (2.0, 0.0, 1.0), (2.0, 2.0, 1.0), (0.0, 2.0, 1.0), (0.0, 0.0, 1.0)]
+BACKTRACK = [(0.0, 0.0, 1.0), (2.0, 0.0, 1.0), (0.0, 0.0, 1.0)]  # out and straight back
+COL = {name: i for i, name in enumerate(COLUMNS)}
+
+
+def values(**over: float) -> dict[str, float]:
+    v = ptable.defaults()
+    v.update(over)
+    return v
+
+
+def change_speed(seq: int, mps: float) -> MissionItem:
+    return MissionItem(seq, M.MAV_FRAME_MISSION, SPEED, param1=1.0, param2=mps, param3=-1.0)
+
+
+def mission(points, speeds: dict[int, float] | None = None) -> list[MissionItem]:
+    """NAV_WAYPOINTs (LOCAL_ENU) through ``points``; ``speeds[i]``: a DO_CHANGE_SPEED after
+    waypoint i."""
+    items: list[MissionItem] = []
+    for i, p in enumerate(points):
+        items.append(MissionItem.waypoint(len(items), *p))
+        if speeds and i in speeds:
+            items.append(change_speed(len(items), speeds[i]))
+    return items
+
+
+def refused(items: list[MissionItem], **over: float) -> str:
+    plan = build_plan(items, values(**over))
+    assert isinstance(plan, str), f"expected a refusal, got {plan!r}"
+    return plan
+
+
+def waypoint_seqs(items) -> list[int]:
+    return [it.seq for it in items if it.command == WP]
+
+
+# -- build_plan ------------------------------------------------------------------------------
+def test_square_is_accepted():
+    sc = load_scenario("square")
+    items = sc.mission_items()
+    assert len(items) == 7 and waypoint_seqs(items) == [0, 1, 2, 4, 6]
+    plan = build_plan(items, sc.params)
+    assert isinstance(plan, MissionPlan), plan
+    assert plan.waypoint_seqs == (0, 1, 2, 4, 6)
+    assert plan.knots == pytest.approx((0.0, 2.0, 4.0, 6.0, 8.0))
+    for rho, w in zip(plan.knots, SQUARE):
+        assert plan.path.eval(rho)[0] == pytest.approx(w, abs=1e-12)
+    assert plan.speed.speeds == pytest.approx((0.5, 0.8, 0.5))
+    assert plan.speed.breakpoints == pytest.approx((4.0, 6.0))  # from waypoints 2 and 3 on
+    assert plan.items == tuple(items)
+
+
+def _global_items(frame: int, v: dict[str, float]):
+    """The square about home in a global frame (x/y = lat/lon * 1e7), and the ENU points the
+    firmware should make of it (from the encoded integers, so no rounding is in between)."""
+    lat0, lon0 = v["HOME_LAT_E7"], v["HOME_LON_E7"]
+    dlat = [0, 0, 180, 180, 0]  # 1e-7 deg of latitude ~ 1.1 cm
+    dlon = [0, 265, 265, 0, 0]  # ... of longitude ~ 0.75 cm at 47 deg N
+    up = [1.0, 1.0, 1.5, 1.0, 1.0]
+    alt0 = 0.0 if frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT else v["HOME_ALT"]
+    items, enu = [], []
+    for i in range(5):
+        x, y, z = int(lat0) + dlat[i], int(lon0) + dlon[i], alt0 + up[i]
+        items.append(MissionItem(i, frame, WP, x=x, y=y, z=z))
+        enu.append(geodetic_to_enu(x * 1e-7, y * 1e-7, items[-1].z, lat0 * 1e-7, lon0 * 1e-7,
+                                   alt0))
+    return items, enu
+
+
+@pytest.mark.parametrize("frame", [M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_INT])
+def test_global_frame_gives_the_local_spline(frame):
+    v = values()
+    g_items, enu = _global_items(frame, v)
+    assert max(abs(e) for e, _, _ in enu) == pytest.approx(2.0, abs=0.05)  # about a 2 m square
+    assert max(abs(n) for _, n, _ in enu) == pytest.approx(2.0, abs=0.05)
+    g_plan = build_plan(g_items, v)
+    l_plan = build_plan([MissionItem.waypoint(i, *p) for i, p in enumerate(enu)], v)
+    assert isinstance(g_plan, MissionPlan), g_plan
+    assert isinstance(l_plan, MissionPlan), l_plan
+    assert g_plan.knots == pytest.approx(l_plan.knots, abs=1e-3)
+    for kg, kl, w in zip(g_plan.knots, l_plan.knots, enu):
+        pg, pl = g_plan.path.eval(kg)[0], l_plan.path.eval(kl)[0]
+        assert np.allclose(pg, pl, atol=1e-3, rtol=0), (pg, pl)
+        assert np.allclose(pg, w, atol=1e-9, rtol=0)
+    for rho in np.linspace(0.0, l_plan.path.length, 41):  # and in between
+        assert np.allclose(g_plan.path.eval(rho)[0], l_plan.path.eval(rho)[0], atol=1e-3,
+                           rtol=0)
+
+
+def test_local_ned_gives_the_enu_spline():
+    v = values()
+    ned = [MissionItem.waypoint(i, *p, frame=M.MAV_FRAME_LOCAL_NED) for i, p in enumerate(SQUARE)]
+    a, b = build_plan(ned, v), build_plan(mission(SQUARE), v)
+    assert isinstance(a, MissionPlan) and isinstance(b, MissionPlan)
+    assert a.path.waypoints == b.path.waypoints and a.knots == b.knots
+
+
+def test_one_waypoint_is_refused():
+    reason = refused(mission(SQUARE[:1]))
+    assert "at least 2 waypoints" in reason and "got 1" in reason
+    reason = refused(mission(SQUARE[:1], {0: 0.5}))  # a speed item is no waypoint
+    assert "at least 2 waypoints" in reason and "got 1" in reason
+
+
+def test_unsupported_frame_is_refused():
+    items = mission(SQUARE)
+    items[1] = MissionItem(1, M.MAV_FRAME_BODY_FRD, WP, x=20000, y=0, z=0.0)
+    reason = refused(items)
+    assert reason.startswith("item 1:") and "frame" in reason and "not supported" in reason
+
+
+def test_unsupported_command_is_refused():
+    items = mission(SQUARE)
+    items[2] = MissionItem(2, M.MAV_FRAME_LOCAL_ENU, M.MAV_CMD_NAV_LAND, x=20000, y=20000)
+    reason = refused(items)
+    assert reason.startswith("item 2:") and "command" in reason and "not supported" in reason
+
+
+def test_consecutive_duplicate_waypoints_are_refused():
+    reason = refused(mission([SQUARE[0], SQUARE[1], SQUARE[1], SQUARE[2]]))
+    assert reason.startswith("item 2:") and "repeats the previous" in reason
+    # a DO_CHANGE_SPEED in between does not hide it
+    reason = refused(mission([SQUARE[0], SQUARE[1], SQUARE[1], SQUARE[2]], {1: 0.6}))
+    assert reason.startswith("item 3:") and "repeats the previous" in reason
+    # the same point again later (a closed loop) is fine
+    assert isinstance(build_plan(mission(SQUARE), values()), MissionPlan)
+
+
+def test_sharp_backtrack_is_refused_for_its_vanishing_tangent():
+    reason = refused(mission(BACKTRACK))
+    assert "tangent" in reason and "turn back too sharply" in reason
+    assert "near item 1 (waypoint 1, rho = 2 m)" in reason  # at the turning waypoint
+    # with a speed item before it, the turning waypoint is item 2
+    assert "near item 2 (waypoint 1," in refused(mission(BACKTRACK, {0: 0.5}))
+
+
+def test_speed_above_mis_speed_max_is_refused():
+    reason = refused(mission(SQUARE, {1: 6.0}))
+    assert reason.startswith("item 2:") and "6 m/s" in reason and "MIS_SPEED_MAX" in reason
+    reason = refused(mission(SQUARE, {1: 2.0}), MIS_SPEED_MAX=1.5)
+    assert reason.startswith("item 2:") and "MIS_SPEED_MAX" in reason
+    reason = refused(mission(SQUARE, {1: 0.0}))  # zero: never arrives
+    assert reason.startswith("item 2:") and "outside (0, 5]" in reason
+
+
+def test_turn_too_tight_for_the_tilt_limit_is_refused():
+    assert isinstance(build_plan(mission(SQUARE, {0: 2.0}), values()), MissionPlan)
+    reason = refused(mission(SQUARE, {0: 4.0}))  # within MIS_SPEED_MAX = 5, but the corners
+    assert "lateral acceleration" in reason and "4 m/s" in reason and "LIM_TILT" in reason
+    items = mission(SQUARE, {0: 4.0})
+    corners = [f"near item {it.seq} (waypoint {k}," for k, it in
+               enumerate(it for it in items if it.command == WP)][1:-1]  # no turn at the ends
+    assert any(c in reason for c in corners), reason
+    # the same turn is fine with more tilt allowed
+    assert isinstance(build_plan(mission(SQUARE, {0: 4.0}), values(LIM_TILT=math.radians(80))),
+                      MissionPlan)
+
+
+def test_path_refusals_name_the_item():
+    assert "item 1" in refused(mission(BACKTRACK))
+    assert "item" in refused(mission(SQUARE, {0: 4.0}))
+
+
+# -- the square flown in one process ------------------------------------------------------
+@pytest.fixture(scope="module")
+def square_flight():
+    sc = load_scenario("square")
+    rows, sat = run_closed_loop(sc, sc.duration, sc.rate)
+    return sc, np.array(rows), sat
+
+
+def test_square_in_process_passes_every_waypoint_and_holds_at_the_end(square_flight):
+    sc, a, sat = square_flight
+    assert sat == 0
+    t = a[:, COL["t"]]
+    assert t[-1] == pytest.approx(sc.duration)
+    r = a[:, [COL["x"], COL["y"], COL["z"]]]
+    for i, (w, _) in enumerate(sc.waypoints):
+        d = np.linalg.norm(r - np.array(w), axis=1)
+        if np.allclose(w, sc.waypoints[0][0]):  # where it starts: look once it has left
+            d = d[t > 5.0]
+        # the sigma-modification bias keeps the vehicle about 0.1 m above the path
+        assert d.min() < 0.2, f"waypoint {i} {w}: closest {d.min():.3f} m"
+    z_err = (a[:, COL["z"]] - a[:, COL["z_d"]])[t > 10.0]
+    assert 0.05 < z_err.mean() < 0.15
+    # holds at the last waypoint: v_s -> 0, rho stops just short of rho_end, the vehicle still
+    last = t > sc.duration - 5.0
+    assert np.abs(a[last, COL["v_s"]]).max() < 0.01
+    assert np.abs(a[last, COL["rho_dot"]]).max() < 0.01
+    assert 8.0 - 0.1 < a[-1, COL["rho"]] <= 8.0 + 1e-9
+    dt = t[1] - t[0]
+    vel = np.linalg.norm(np.diff(r[last], axis=0), axis=1) / dt
+    assert vel.max() < 0.01
+    assert np.linalg.norm(r[-1] - np.array(sc.waypoints[-1][0])) < 0.2
+
+
+def test_square_in_process_derivatives_are_consistent(square_flight):
+    sc, a, _ = square_flight
+    t, rho, rho_dot, v_s = (a[:, COL[n]] for n in ("t", "rho", "rho_dot", "v_s"))
+    ramp = sc.params["SPD_RAMP_T"]
+    drho = np.diff(rho)
+    assert drho[t[1:] > ramp].min() >= 0.0  # rho monotone after the start ramp
+    assert drho.min() >= -1e-9  # (and during it)
+    dt = t[1] - t[0]
+    assert np.abs(drho / dt - rho_dot[:-1]).max() < 1e-4  # rho integrates the rho_dot logged
+    plan = build_plan(sc.mission_items(), sc.params)
+    assert isinstance(plan, MissionPlan)
+    for k in range(0, len(t), 97):
+        r_d, r1, r2 = plan.path.eval(rho[k])
+        assert np.allclose(r_d, a[k, [COL["x_d"], COL["y_d"], COL["z_d"]]], atol=1e-12)
+        if t[k] > ramp:  # after the ramp v_s is the plan's speed assignment
+            assert v_s[k] == pytest.approx(plan.speed.eval(rho[k], r1, r2, t[k])[0], abs=1e-12)
+    assert np.abs(rho_dot - v_s)[t > 10.0].max() < 0.02
+
+
+# -- gcs sitl square --------------------------------------------------------------------------
+def free_ports(n: int) -> list[int]:
+    socks = []
+    for _ in range(n):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        socks.append(s)
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    return ports
+
+
+def test_gcs_sitl_square_reports_progress_and_matches_simulate(tmp_path):
+    from pymavlink import mavutil
+
+    sc = load_scenario("square")
+    seqs = waypoint_seqs(sc.mission_items())
+    assert seqs == [0, 1, 2, 4, 6]
+    ports = free_ports(3)
+    out = tmp_path / "sitl"
+    r = run_gcs("sitl", "square", "--out", str(out), "--plant-port", str(ports[0]),
+                "--gcs-port", str(ports[1]), "--api-port", str(ports[2]), timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+    mlog = mavutil.mavlink_connection(str(out / "flight.tlog"))
+    reached, states, acks, texts = [], [], [], []
+    while (m := mlog.recv_match()) is not None:
+        if m.get_srcSystem() != 1:
+            continue  # the ground station's own messages are in the tlog too
+        ty = m.get_type()
+        if ty == "MISSION_ITEM_REACHED":
+            reached.append(m.seq)
+            texts.append(f"<reached {m.seq}>")
+        elif ty == "MISSION_CURRENT":
+            states.append((m.seq, getattr(m, "mission_state", None)))
+        elif ty == "MISSION_ACK":
+            acks.append((m.type, m.mission_type))
+        elif ty == "STATUSTEXT":
+            texts.append(m.text)
+    assert reached == seqs
+    assert acks == [(M.MAV_MISSION_ACCEPTED, M.MAV_MISSION_TYPE_MISSION)]
+    assert states and states[-1][0] == seqs[-1]
+    if states[-1][1] is not None:  # mission_state exists in this pymavlink
+        assert states[-1][1] == M.MISSION_STATE_COMPLETE
+        assert (0, M.MISSION_STATE_NOT_STARTED) in states  # after the upload
+        assert any(s == M.MISSION_STATE_ACTIVE for _, s in states)
+    joined = " | ".join(texts)
+    for i, seq in enumerate(seqs):
+        assert f"reached waypoint {i} (item {seq})" in joined, joined
+    assert "mission complete" in joined
+    assert joined.index("mission complete") > joined.index(f"<reached {seqs[-1]}>")
+
+    sim = tmp_path / "sim"
+    r = run_gcs("simulate", "square", "--out", str(sim))
+    assert r.returncode == 0, r.stderr
+    s_cols, l_cols = read_csv(sim / "telemetry.csv"), read_csv(out / "telemetry.csv")
+    assert l_cols["t"] == s_cols["t"]  # same frames
+    assert len(l_cols["t"]) == int(sc.duration * sc.rate) + 1
+    for c in COLUMNS:
+        d = np.max(np.abs(np.array(l_cols[c]) - np.array(s_cols[c])))
+        assert d < 2e-5, f"{c}: sitl and simulate differ by {d}"
+
+
+# -- commands against a running stack ---------------------------------------------------------
+def _download_lines(fw) -> list[str]:
+    r = fw.gcs("mission", "download")
+    assert r.returncode == 0, r.stdout + r.stderr
+    return r.stdout.splitlines()
+
+
+def _assert_square_listed(lines: list[str]) -> None:
+    assert lines[0] == "7 items"
+    wps = [ln.split() for ln in lines if "WAYPOINT" in ln]
+    assert [int(w[0]) for w in wps] == [0, 1, 2, 4, 6]
+    assert [(float(w[3]), float(w[5]), float(w[7])) for w in wps] == SQUARE
+    assert all("(ENU m)" in ln for ln in lines if "WAYPOINT" in ln)
+    speeds = [ln.split() for ln in lines if "CHANGE_SPEED" in ln]
+    assert [(int(s[0]), s[2]) for s in speeds] == [(3, "0.8"), (5, "0.5")]
+
+
+def test_mission_commands_on_a_running_stack(tmp_path):
+    sc = load_scenario("square")
+    with flying_stack(tmp_path, bridge_args=("square",)) as fw:
+        r = fw.gcs("upload", "square")
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert "uploaded a mission of 7 items (5 waypoints)" in r.stdout
+        _assert_square_listed(_download_lines(fw))
+
+        # a refused upload names the firmware's reason and keeps the square
+        with fw.client() as c:
+            with pytest.raises(ClientError) as e:
+                upload_mission(c, mission(BACKTRACK))
+            assert "MAV_MISSION_INVALID" in str(e.value)
+            assert "turn back too sharply" in str(e.value)
+            assert download_mission(c) == sc.mission_items()
+        _assert_square_listed(_download_lines(fw))
+
+        r = fw.gcs("mission", "clear")
+        assert r.returncode == 0 and "mission cleared" in r.stdout, r.stdout + r.stderr
+        assert _download_lines(fw) == ["0 items"]
+
+        # a scenario without a mission clears the one the vehicle holds
+        r = fw.gcs("upload", "square")
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert _download_lines(fw)[0] == "7 items"
+        r = fw.gcs("upload", "paper")
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert _download_lines(fw) == ["0 items"]
+
+        # arm + start with the square: it is flown, and reports the waypoints reached
+        r = fw.gcs("upload", "square")
+        assert r.returncode == 0, r.stdout + r.stderr
+        with fw.client() as c:
+            assert c.arm() == M.MAV_RESULT_ACCEPTED
+            assert c.start() == M.MAV_RESULT_ACCEPTED, c.statustexts
+            reached: list[int] = []
+            end = time.monotonic() + 20.0
+            # (the STATUSTEXT follows the MISSION_ITEM_REACHED; wait for both)
+            while time.monotonic() < end and not (
+                    1 in reached and "reached waypoint 1 (item 1)" in c.statustexts):
+                reached += [m.seq for m in c.recv(0.05) if m.get_type() == "MISSION_ITEM_REACHED"]
+            assert reached[:2] == [0, 1], (reached, c.statustexts)
+            texts = " | ".join(c.statustexts)
+            assert "maneuver started" in texts and "reached waypoint 1 (item 1)" in texts
+            assert c.disarm() == M.MAV_RESULT_ACCEPTED
+
+
+def test_upload_during_a_mission_flight_is_refused_and_progress_stays_consistent(tmp_path):
+    """A mission upload while the maneuver runs is DENIED (the flying plan and its progress
+    messages must name the same items); a clear is taken for the next start, and progress
+    messages stop naming items the store no longer has."""
+    line = [MissionItem.waypoint(i, float(i), 5.0, 1.0) for i in range(3)]
+    with flying_stack(tmp_path, bridge_args=("square",)) as fw:
+        r = fw.gcs("upload", "square")
+        assert r.returncode == 0, r.stdout + r.stderr
+        square = waypoint_seqs(load_scenario("square").mission_items())
+        with fw.client() as c:
+            assert c.arm() == M.MAV_RESULT_ACCEPTED
+            assert c.start() == M.MAV_RESULT_ACCEPTED, c.statustexts
+            reached: list[int] = []
+            end = time.monotonic() + 20.0
+            while 1 not in reached and time.monotonic() < end:
+                reached += [m.seq for m in c.recv(0.05) if m.get_type() == "MISSION_ITEM_REACHED"]
+            assert 1 in reached, c.statustexts
+            with pytest.raises(ClientError, match="DENIED.*while the maneuver runs"):
+                upload_mission(c, line)
+            assert [it.seq for it in download_mission(c)] == list(range(7))  # still the square
+            r = fw.gcs("mission", "clear")  # accepted: flown from the next start on
+            assert r.returncode == 0, r.stderr
+            n_texts = len(c.statustexts)
+            after: list[int] = []
+            end = time.monotonic() + 20.0
+            while time.monotonic() < end and "mission complete" not in " ".join(
+                    c.statustexts[n_texts:]):
+                after += [m.seq for m in c.recv(0.05) if m.get_type() == "MISSION_ITEM_REACHED"]
+            texts = c.statustexts[n_texts:]
+            assert c.disarm() == M.MAV_RESULT_ACCEPTED
+    assert "mission complete" in " ".join(texts), texts  # the square was flown to its end
+    assert not [t for t in texts if "cannot set current item" in t], texts
+    assert after == [], after  # no MISSION_ITEM_REACHED for items of an emptied store
+    for t in texts:
+        if t.startswith("reached waypoint "):
+            i, seq = (int(x) for x in t.removeprefix("reached waypoint ").strip(")").split(
+                " (item "))
+            assert square[i] == seq, texts
