@@ -47,6 +47,14 @@ PEER_TIMEOUT_S = 10.0  # a ground station that says nothing for this long stops 
 PLANT_TIMEOUT_S = 1.0  # SYS_STATUS health drops when no state arrived for this long (wall)
 
 
+def _param_int(x: float) -> int:
+    """A COMMAND_LONG float parameter that carries an integer; -1 for NaN, inf or a fraction
+    (no command takes -1 where an id or an option is meant, so it is refused downstream)."""
+    if not math.isfinite(x) or x != int(x):
+        return -1
+    return int(x)
+
+
 class Firmware:
     """The firmware process: links, clocks, parameters, commands, telemetry, onboard log."""
 
@@ -81,6 +89,7 @@ class Firmware:
         self.plant_seen = -math.inf  # wall time of the last state
         self.fw_time = 0.0  # firmware clock [s]
         self.stop_requested = False
+        self.handler_errors = 0  # messages whose handling raised (counted, dropped)
         self._text_id = 0
         self.overruns = 0
         self.jitter_us = array("f")
@@ -215,7 +224,10 @@ class Firmware:
         cmd = msg.command
         ok, denied = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED
         if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
-            if msg.param1 >= 0.5:
+            if msg.param1 not in (0.0, 1.0):
+                self.statustext(f"arm/disarm refused: param1 must be 1 or 0, got {msg.param1:g}")
+                return self._ack(link, addr, cmd, denied, msg)
+            if msg.param1 == 1.0:
                 reason = self.core.arm()
                 if reason:
                     self.statustext(reason)
@@ -240,7 +252,11 @@ class Firmware:
             self.statustext("maneuver started", M.MAV_SEVERITY_INFO)
             return self._ack(link, addr, cmd, ok, msg)
         if cmd == M.MAV_CMD_DO_PAUSE_CONTINUE:
-            pause = msg.param1 < 0.5
+            if msg.param1 not in (0.0, 1.0):
+                self.statustext(f"pause/continue refused: param1 must be 0 or 1, got "
+                                f"{msg.param1:g}")
+                return self._ack(link, addr, cmd, denied, msg)
+            pause = msg.param1 == 0.0
             reason = self.core.pause() if pause else self.core.resume()
             if reason:
                 self.statustext(reason)
@@ -249,7 +265,7 @@ class Firmware:
                             M.MAV_SEVERITY_INFO)
             return self._ack(link, addr, cmd, ok, msg)
         if cmd == M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
-            if int(msg.param1) != 1:
+            if _param_int(msg.param1) != 1:
                 self.statustext("only reboot (param1 = 1) is supported")
                 return self._ack(link, addr, cmd, M.MAV_RESULT_UNSUPPORTED, msg)
             if self.core.armed:
@@ -259,11 +275,13 @@ class Firmware:
             self.reboot()
             return None
         if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            good = self.sched[id(link)].set_interval(int(msg.param1), msg.param2)
+            iv = msg.param2 if math.isfinite(msg.param2) else None
+            good = iv is not None and self.sched[id(link)].set_interval(
+                _param_int(msg.param1), iv)
             return self._ack(link, addr, cmd, ok if good else denied, msg)
         if cmd == M.MAV_CMD_REQUEST_MESSAGE or cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             mid = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if cmd != M.MAV_CMD_REQUEST_MESSAGE \
-                else int(msg.param1)
+                else _param_int(msg.param1)
             out = self._one_shot(mid)
             self._ack(link, addr, cmd, ok if out else denied, msg)
             for m in out:
@@ -306,15 +324,25 @@ class Firmware:
         for msg, addr in msgs:
             self._addr_link[addr] = link
             mtype = msg.get_type()
-            if mtype == "COMMAND_LONG":
-                self.handle_command(msg, link, addr)
-            elif mtype.startswith("PARAM_"):
-                self.params.handle(msg, addr, now)
-            elif mtype.startswith("MISSION_"):
-                self.missions.handle(msg, addr, now)
+            try:
+                if mtype == "COMMAND_LONG":
+                    self.handle_command(msg, link, addr)
+                elif mtype.startswith("PARAM_"):
+                    self.params.handle(msg, addr, now)
+                elif mtype.startswith("MISSION_"):
+                    self.missions.handle(msg, addr, now)
+            except Exception as e:  # noqa: BLE001 - the firmware never dies of a message
+                link.stats.drop(f"handler-{type(e).__name__}")
+                self.handler_errors += 1
+                if self.handler_errors <= 3:
+                    self.statustext(f"{mtype} dropped: {type(e).__name__}: {e}")
 
     def handle_plant(self, now: float) -> None:
-        for msg, _addr in self.plant.recv(now):
+        remote = self.plant.remote
+        for msg, addr in self.plant.recv(now):
+            if addr != remote:  # only the bridge at --plant drives the firmware's clock
+                self.plant.stats.drop("stranger")
+                continue
             if msg.get_type() != "ODOMETRY":
                 continue
             meas = wire.measurement_from_odometry(msg)
@@ -512,9 +540,11 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
+    here = fw.plant.address
     print(f"fcu: sysid {args.sysid}, {args.mode} at {args.rate:g} Hz, plant "
-          f"{args.plant[0]}:{args.plant[1]}, gcs {args.bind}:{args.gcs_port}, api "
-          f"{args.bind}:{args.api_port}", file=sys.stderr, flush=True)
+          f"{args.plant[0]}:{args.plant[1]} (from {here[0]}:{here[1]}), gcs "
+          f"{args.bind}:{args.gcs_port}, api {args.bind}:{args.api_port}", file=sys.stderr,
+          flush=True)
     try:
         fw.run()
     finally:
