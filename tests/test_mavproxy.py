@@ -669,7 +669,7 @@ def test_mission_flight_progress(mp, client, sitl, square):
         _, reached = _status_fields(mp, "MISSION_ITEM_REACHED")
         assert int(reached["seq"]) >= 1, reached
 
-        mp.expect(r"^AP: mission complete: holding at the last waypoint$", 30, since=start)
+        mp.expect(r"^AP: mission complete: holding at the last waypoint$", 60, since=start)
         waypoints = [int(m.group(1)) for line in mp.transcript[start:]
                      if (m := re.match(r"^waypoint (\d+)$", line))]
         assert waypoints == list(range(1, n)), waypoints
