@@ -20,7 +20,10 @@ and 10 REAL64 are read too). Floats are written in ``repr`` form (the shortest t
 back as the same double, so a float32 value survives exactly), integers as integers. Values
 carry the parameter's own unit (see ``fcu.params``).
 
-Writing is atomic (temporary file in the same folder, fsync, rename). Reading raises
+Writing is atomic (temporary file in the same folder, fsync, rename). Fault injection for
+crash tests: with the environment variable ``FCU_FAULT_SAVE_STALL`` set to a number of seconds,
+``write_params`` sleeps that long after the temporary file has been written and fsynced and
+before the rename (so a test can kill the process at exactly that point). Reading raises
 ``ValueError("path:line: reason")`` on a malformed line; unknown parameter names are returned
 as they are (whether they are acceptable is the caller's business).
 """
@@ -28,6 +31,9 @@ as they are (whether they are acceptable is the caller's business).
 from __future__ import annotations
 
 import math
+import os
+import tempfile
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -118,10 +124,58 @@ def format_params(values: Mapping[str, float], sysid: int = 1, compid: int = 1) 
     return "\n".join(lines) + "\n"
 
 
+#: Environment variable: seconds ``write_params`` stalls between the fsync of the temporary
+#: file and the rename (fault injection for crash tests; unset, empty or <= 0: no stall).
+FAULT_SAVE_STALL_ENV = "FCU_FAULT_SAVE_STALL"
+
+
+def _fault_save_stall() -> float:
+    try:
+        s = float(os.environ.get(FAULT_SAVE_STALL_ENV, "") or 0.0)
+    except ValueError:
+        return 0.0
+    return s if math.isfinite(s) and s > 0 else 0.0
+
+
+def _atomic_write_stalling(path: Path, data: bytes, stall: float) -> None:
+    """``fcu.atomic.atomic_write_bytes`` with a sleep of ``stall`` s between the fsync of the
+    temporary file and the rename (a local copy of its steps: ``fcu.atomic`` has no hook)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        time.sleep(stall)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    try:
+        dfd = os.open(path.parent, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(dfd)
+    except OSError:
+        pass
+    finally:
+        os.close(dfd)
+
+
 def write_params(path: Path | str, values: Mapping[str, float], sysid: int = 1,
                  compid: int = 1) -> None:
-    """Write ``{name: value}`` to ``path`` in ``.params`` format, atomically."""
-    atomic_write_bytes(Path(path), format_params(values, sysid, compid).encode("utf-8"))
+    """Write ``{name: value}`` to ``path`` in ``.params`` format, atomically (see the module
+    docstring for the ``FCU_FAULT_SAVE_STALL`` fault-injection hook)."""
+    data = format_params(values, sysid, compid).encode("utf-8")
+    stall = _fault_save_stall()
+    if stall:
+        _atomic_write_stalling(Path(path), data, stall)
+    else:
+        atomic_write_bytes(Path(path), data)
 
 
 def _parse_int(field: str, what: str, lo: int, hi: int) -> int:
