@@ -3,6 +3,7 @@ the step in fcu.firmware.
 
     fcu [--mode lockstep|realtime] [--rate HZ] [--plant HOST:PORT] [--bind ADDR]
         [--gcs-port 14550] [--api-port 14540] [--sysid 1] [--params FILE] [--log-dir DIR]
+        [--plant-timeout S] [--gcs-timeout S] [--gcs-loss-action continue|hold|land]
 
 Links (all UDP, MAVLink 2, common dialect):
   plant   sends HEARTBEAT (1 Hz wall) to the bridge at --plant; receives ODOMETRY, answers each
@@ -14,6 +15,16 @@ Links (all UDP, MAVLink 2, common dialect):
 Lockstep: the plant owns time; the firmware's clock is the time_usec of the last state, and it
 runs exactly one control step per new state. Real-time: a fixed-rate loop on the wall clock
 that uses the newest state and counts overruns and period jitter.
+
+Link failsafes (docs/faults.md): no state from the plant for --plant-timeout seconds (wall)
+drops the SYS_STATUS health bits; in real time, while a maneuver runs, it also enters the
+failsafe of fcu.firmware (controller and maneuver clock frozen, hover thrust, zero torque),
+announced by STATUSTEXT "plant link lost: failsafe" and HEARTBEAT system_status
+MAV_STATE_CRITICAL, until states arrive again ("plant link back: continuing"). No message from any
+ground station for --gcs-timeout seconds (wall in real time, firmware clock = simulated time in
+lockstep) while a maneuver runs triggers --gcs-loss-action: continue, hold (pause: v_s ramps to
+zero, the vehicle holds on the path until MAV_CMD_DO_PAUSE_CONTINUE) or land (not modelled for
+this plant: holds, and says so).
 
 Each maneuver is logged onboard (fcu.onboard_log) into --log-dir. On SIGTERM/SIGINT the firmware
 closes the log, prints one summary line on stderr and exits 0.
@@ -35,7 +46,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fcu import streams, wire
 from fcu.argtypes import hostport
-from fcu.firmware import FirmwareCore
+from fcu.firmware import LATE_WINDOW_US, FirmwareCore
 from fcu.mavlink_link import Addr, UdpLink
 from fcu.mission import build_plan
 from fcu.mission_server import MissionServer
@@ -44,7 +55,8 @@ from fcu.param_server import ParamServer, statustext_messages
 
 M = mavlink
 PEER_TIMEOUT_S = 10.0  # a ground station that says nothing for this long stops getting telemetry
-PLANT_TIMEOUT_S = 1.0  # SYS_STATUS health drops when no state arrived for this long (wall)
+PLANT_TIMEOUT_S = 0.5  # default --plant-timeout: no state for this long [s wall] = link lost
+GCS_LOSS_ACTIONS = ("continue", "hold", "land")
 
 
 def _param_int(x: float) -> int:
@@ -61,7 +73,9 @@ class Firmware:
     def __init__(self, mode: str = "lockstep", rate: float = 500.0,
                  plant: Addr = ("127.0.0.1", 4560), bind: str = "127.0.0.1",
                  gcs_ports: tuple[int, ...] = (14550, 14540), sysid: int = 1,
-                 params_file: Path | None = None, log_dir: Path | None = None) -> None:
+                 params_file: Path | None = None, log_dir: Path | None = None,
+                 plant_timeout: float = PLANT_TIMEOUT_S, gcs_timeout: float = 0.0,
+                 gcs_loss_action: str = "hold") -> None:
         self.mode = mode
         self.lockstep = mode == "lockstep"
         self.rate = rate
@@ -97,12 +111,30 @@ class Firmware:
         self._busy = 0.0
         self._busy_since = time.monotonic()
         self._load = 0
+        # link failsafes
+        self.plant_timeout = plant_timeout
+        self.plant_failsafe = False  # real time: no state for plant_timeout while running
+        self.gcs_timeout = gcs_timeout  # 0 = off
+        self.gcs_loss_action = gcs_loss_action
+        self.gcs_heard = False  # a ground station has talked to us since start-up
+        self.gcs_heard_wall = -math.inf  # wall time of the last ground-station message
+        self.gcs_silence_fw = 0.0  # lockstep: firmware-clock seconds since that message
+        self.gcs_lost = False
+        self.gcs_held = False  # the hold of the current loss paused the maneuver
+        self._newest_usec = -1
         for w in self.params.warnings:
             print(f"fcu: {w}", file=sys.stderr)
 
     # -- helpers --------------------------------------------------------------------------
     def plant_alive(self) -> bool:
-        return time.monotonic() - self.plant_seen < PLANT_TIMEOUT_S
+        return time.monotonic() - self.plant_seen < self.plant_timeout
+
+    def heartbeat(self) -> M.MAVLink_heartbeat_message:
+        """HEARTBEAT for the ground stations: MAV_STATE_CRITICAL while in the plant failsafe."""
+        hb = streams.heartbeat(self.core.armed, self.core.running)
+        if self.plant_failsafe:
+            hb.system_status = M.MAV_STATE_CRITICAL
+        return hb
 
     def dropped_total(self) -> int:
         return self.plant.stats.rx_dropped + sum(g.stats.rx_dropped for g in self.gcs)
@@ -300,6 +332,7 @@ class Firmware:
         self.core = FirmwareCore(self.params.values, self.rate, log_row=self._log_row,
                                  notify=self.statustext)
         self.core.set_mission(plan)  # the mission store survives, as PX4's dataman does
+        self.plant_failsafe = False
         for sched in self.sched.values():
             sched.reset_clock()
 
@@ -311,7 +344,7 @@ class Firmware:
             return [M.MAVLink_autopilot_version_message(caps, 0x01000000, 0, 0, 0, [0] * 8,
                                                         [0] * 8, [0] * 8, 0, 0, self.sysid)]
         if mid == streams.HEARTBEAT:
-            return [streams.heartbeat(self.core.armed, self.core.running)]
+            return [self.heartbeat()]
         if mid in streams.STREAMABLE:
             return streams.build(mid, self, self.time_boot_ms())
         return []
@@ -319,8 +352,10 @@ class Firmware:
     # -- receive --------------------------------------------------------------------------
     def handle_gcs(self, link: UdpLink, now: float) -> None:
         msgs = link.recv(now)
+        if msgs:
+            self._gcs_heard(now)
         while link.new_peers:  # greet a new ground station with a HEARTBEAT before answering
-            link.send(streams.heartbeat(self.core.armed, self.core.running), link.new_peers.pop())
+            link.send(self.heartbeat(), link.new_peers.pop())
         for msg, addr in msgs:
             self._addr_link[addr] = link
             mtype = msg.get_type()
@@ -349,11 +384,24 @@ class Firmware:
             if meas is None:
                 self.plant.stats.drop("bad-odometry")
                 continue
-            self.plant_seen = now
             if self.lockstep:
+                self.plant_seen = now
                 self.step(msg.time_usec, meas)
-            else:
-                self._newest = (msg.time_usec, meas)
+                continue
+            # real time: keep the newest state; an older one is a late (reordered) datagram,
+            # unless time went back a long way (a restarted plant)
+            age = self._newest_usec - msg.time_usec
+            if 0 <= age <= LATE_WINDOW_US:
+                if age == 0:
+                    self.core.c.duplicates += 1
+                else:
+                    self.core.c.late += 1
+                continue
+            self.plant_seen = now
+            self._newest_usec = msg.time_usec
+            self._newest = (msg.time_usec, meas)
+            if self.plant_failsafe:
+                self._plant_back()
 
     def step(self, time_usec: int, meas) -> None:
         """One control step at firmware time time_usec [us]; reply to the plant; stream."""
@@ -366,7 +414,12 @@ class Firmware:
             self._mission_progress()
         if was_running and not core.running:
             self._close_log()
-        self.fw_time = time_usec / 1e6 if self.lockstep else self.fw_time
+        if self.lockstep:
+            d = time_usec / 1e6 - self.fw_time
+            if 0.0 < d <= 1.0:  # simulated time passed (a bigger jump is a new plant's clock)
+                self.gcs_silence_fw += d
+            self.fw_time = time_usec / 1e6
+        self._check_gcs(time.monotonic())
         self.stream(self.fw_time)
 
     def _fw_usec(self) -> int:
@@ -383,7 +436,7 @@ class Firmware:
 
     # -- wall-clock housekeeping -----------------------------------------------------------
     def housekeeping(self, now: float) -> None:
-        hb = streams.heartbeat(self.core.armed, self.core.running)
+        hb = self.heartbeat()
         self.plant.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4,
                                                     hb.base_mode, hb.custom_mode,
                                                     hb.system_status, 3))
@@ -398,6 +451,65 @@ class Firmware:
         if span > 0:
             self._load = int(1000 * self._busy / span)
         self._busy, self._busy_since = 0.0, now
+
+    # -- link failsafes --------------------------------------------------------------------
+    def _plant_lost(self) -> None:
+        self.plant_failsafe = True
+        self.core.failsafe_hold()
+        self.statustext("plant link lost: failsafe (controller frozen, hover thrust, no "
+                        "torque)", M.MAV_SEVERITY_CRITICAL)
+        hb = self.heartbeat()
+        for link in self.gcs:
+            link.send_to_peers(hb)
+
+    def _plant_back(self) -> None:
+        self.plant_failsafe = False
+        self.core.failsafe_clear()
+        self.statustext("plant link back: continuing", M.MAV_SEVERITY_NOTICE)
+
+    def _failsafe_tick(self) -> None:
+        """Real time, plant link lost: send the failsafe output instead of a control step."""
+        u, tau = self.core.failsafe_hold()
+        self.plant.send(wire.actuator_message(self._fw_usec(), u, tau, self.core.armed,
+                                              self.core.running, False))
+        self._check_gcs(time.monotonic())
+        self.stream(self.fw_time)
+
+    def _gcs_heard(self, now: float) -> None:
+        self.gcs_heard = True
+        self.gcs_heard_wall = now
+        self.gcs_silence_fw = 0.0
+        if self.gcs_lost:
+            self.gcs_lost = False
+            held, self.gcs_held = self.gcs_held, False
+            self.statustext("ground station link back" + (
+                ": still holding, MAV_CMD_DO_PAUSE_CONTINUE continues" if held and
+                self.core.paused else ""), M.MAV_SEVERITY_NOTICE)
+
+    def gcs_silence(self, now: float) -> float:
+        """Seconds without a ground-station message: firmware clock (simulated) in lockstep,
+        wall in real time."""
+        return self.gcs_silence_fw if self.lockstep else now - self.gcs_heard_wall
+
+    def _check_gcs(self, now: float) -> None:
+        if (self.gcs_timeout <= 0.0 or self.gcs_lost or not self.gcs_heard
+                or self.gcs_silence(now) <= self.gcs_timeout):
+            return
+        self.gcs_lost = True
+        core = self.core
+        if not core.running:
+            self.statustext("ground station link lost (no maneuver running)")
+            return
+        action = self.gcs_loss_action
+        if action == "continue":
+            self.statustext("ground station link lost: continuing the maneuver")
+            return
+        if not core.paused:
+            core.pause()
+            self.gcs_held = True
+        self.statustext("ground station link lost: holding on the path" + (
+            " (landing is not modelled for this plant)" if action == "land" else ""),
+            M.MAV_SEVERITY_CRITICAL)
 
     # -- loops ----------------------------------------------------------------------------
     def run(self) -> None:
@@ -469,9 +581,18 @@ class Firmware:
             else:
                 next_tick += period
             self.fw_time = now - start
-            if self._newest is not None:
+            if self.plant_failsafe and not self.core.running:  # disarmed meanwhile
+                self.plant_failsafe = False
+                self.core.failsafe_clear()
+            elif (not self.plant_failsafe and self.core.running
+                  and now - self.plant_seen > self.plant_timeout):
+                self._plant_lost()
+            if self.plant_failsafe:
+                self._failsafe_tick()
+            elif self._newest is not None:
                 self.step(self._fw_usec(), self._newest[1])
             else:
+                self._check_gcs(now)
                 self.stream(self.fw_time)
             self._poll(0.0, now)
 
@@ -479,8 +600,9 @@ class Firmware:
         c = self.core.c
         sat = ", ".join(f"{k} {v}" for k, v in c.saturations.items() if v) or "none"
         parts = [f"fcu: {self.mode} exit: frames {c.frames}, steps {c.steps}, duplicates "
-                 f"{c.duplicates}, resets {c.resets}, missed {c.missed}, dropped "
-                 f"{self.dropped_total()}, non-finite {c.nonfinite}, saturations: {sat}"]
+                 f"{c.duplicates}, resets {c.resets}, missed {c.missed}, late {c.late}, "
+                 f"dropped {self.dropped_total()}, non-finite {c.nonfinite}, failsafes "
+                 f"{c.failsafes}, saturations: {sat}"]
         if not self.lockstep:
             js = sorted(abs(x) for x in self.jitter_us)
             if js:
@@ -510,6 +632,15 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--params", type=Path, default=None,
                     help="parameter file (persisted; default parameters_sys<ID>.params)")
     ap.add_argument("--log-dir", type=Path, default=None, help="onboard log directory")
+    ap.add_argument("--plant-timeout", type=float, default=PLANT_TIMEOUT_S, metavar="S",
+                    help="no state for S wall seconds = plant link lost (health; failsafe in "
+                         f"real time; default {PLANT_TIMEOUT_S:g})")
+    ap.add_argument("--gcs-timeout", type=float, default=0.0, metavar="S",
+                    help="no ground-station message for S seconds (simulated in lockstep) = "
+                         "link lost (default 0 = off)")
+    ap.add_argument("--gcs-loss-action", choices=GCS_LOSS_ACTIONS, default="hold",
+                    help="what a lost ground-station link does to a running maneuver "
+                         "(default hold)")
     return ap
 
 
@@ -524,13 +655,19 @@ def main(argv: list[str] | None = None) -> int:
         p = getattr(args, name)
         if not 0 <= p < 65536:
             errors.append(f"--{name.replace('_', '-')} must be a UDP port, got {p}")
+    if not (math.isfinite(args.plant_timeout) and 0.0 < args.plant_timeout <= 3600.0):
+        errors.append(f"--plant-timeout must be within (0, 3600] s, got {args.plant_timeout:g}")
+    if not (math.isfinite(args.gcs_timeout) and 0.0 <= args.gcs_timeout <= 3600.0):
+        errors.append(f"--gcs-timeout must be within [0, 3600] s (0 = off), got "
+                      f"{args.gcs_timeout:g}")
     if errors:
         print(f"fcu: error: {errors[0]}", file=sys.stderr)
         return 2
     params_file = args.params or Path(f"parameters_sys{args.sysid}.params")
     try:
         fw = Firmware(args.mode, args.rate, args.plant, args.bind, (args.gcs_port, args.api_port),
-                      args.sysid, params_file, args.log_dir)
+                      args.sysid, params_file, args.log_dir, plant_timeout=args.plant_timeout,
+                      gcs_timeout=args.gcs_timeout, gcs_loss_action=args.gcs_loss_action)
     except OSError as e:
         print(f"fcu: error: cannot open a port: {e}", file=sys.stderr)
         return 2

@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import BinaryIO
 
 
-def _atomic(path: Path, fill: Callable[[BinaryIO], object]) -> None:
+def _atomic(path: Path, fill: Callable[[BinaryIO], object],
+            before_rename: Callable[[], object] | None = None) -> None:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -20,6 +21,8 @@ def _atomic(path: Path, fill: Callable[[BinaryIO], object]) -> None:
             fill(f)
             f.flush()
             os.fsync(f.fileno())
+        if before_rename is not None:  # a fault-injection point for the crash tests
+            before_rename()
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -39,10 +42,12 @@ def _atomic(path: Path, fill: Callable[[BinaryIO], object]) -> None:
         os.close(dfd)
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
+def atomic_write_bytes(path: Path, data: bytes,
+                       before_rename: Callable[[], object] | None = None) -> None:
     """Write ``data`` to ``path``: afterwards the file is either the old one or the complete
-    new one, whatever happens meanwhile (a kill, a full disk)."""
-    _atomic(path, lambda f: f.write(data))
+    new one, whatever happens meanwhile (a kill, a full disk). ``before_rename`` runs between
+    the fsync of the temporary file and the rename (fault injection)."""
+    _atomic(path, lambda f: f.write(data), before_rename)
 
 
 def atomic_copy(src: BinaryIO, path: Path) -> None:

@@ -7,6 +7,14 @@ from the previous frame to this one with the previous step's held signals; evalu
 at this frame; logs one telemetry row; and returns the actuator command. ``gcs simulate`` and the
 ``fcu`` process both run this class, so the two share every line of the step.
 
+Link faults (docs/faults.md): a frame older than the last by at most LATE_WINDOW_US is a late
+(reordered) datagram, counted and answered like a duplicate, not a reset. A lost plant link in
+real time puts the core in failsafe (``failsafe_hold``): the controller's states and the
+maneuver clock are frozen (no step on a stale state, so nothing winds up) and the output is the
+hover thrust of the estimated mass, MAN_G / k_hat along body z, with zero torque; when states
+arrive again the first step re-anchors the maneuver clock, so the maneuver continues where it
+was, as if the blackout had not happened (``failsafe_clear``).
+
 Time: time_usec is the plant's clock [us]; t = (time_usec - t0) / 1e6 where t0 is the frame at
 which the maneuver started (t = 0 in every output).
 """
@@ -31,6 +39,7 @@ from fcu.control.outer_loop import SAT_ASIN, SAT_FZ, SAT_KHAT, SAT_THETA, SAT_TH
 from fcu.control.profiles import SpeedScale
 
 ZERO_TAU = (0.0, 0.0, 0.0)
+LATE_WINDOW_US = 100_000  # a frame at most this much older than the last is late, not a reset
 SAT_NAMES = {SAT_FZ: "fz", SAT_TILT: "tilt", SAT_THRUST: "thrust", SAT_KHAT: "k_hat",
              SAT_THETA: "theta", SAT_ASIN: "asin"}
 
@@ -45,6 +54,8 @@ class FrameCounters:
     resets: int = 0
     missed: int = 0
     nonfinite: int = 0
+    late: int = 0  # frames older than the last (reordered datagrams): answered, no step
+    failsafes: int = 0  # plant-link failsafes entered
     saturations: dict[str, int] = field(default_factory=lambda: {n: 0 for n in SAT_NAMES.values()})
 
 
@@ -77,6 +88,8 @@ class FirmwareCore:
         self.meas: Measurement | None = None
         self.reply: tuple[float, tuple[float, float, float]] = (0.0, ZERO_TAU)
         self.c = FrameCounters()
+        self.frozen = False  # plant-link failsafe: controller and maneuver clock frozen
+        self._resync = False  # the next frame re-anchors the maneuver clock after a failsafe
 
     # -- parameters and commands ----------------------------------------------------------
     def _build_config(self) -> ControllerConfig:
@@ -163,7 +176,30 @@ class FirmwareCore:
         self.running = False
         self._start_pending = False
         self.paused = False
+        self.frozen = False
+        self._resync = False
         self.reply = (0.0, ZERO_TAU)
+
+    def hover_thrust(self) -> float:
+        """MAN_G / k_hat: the thrust that holds the estimated mass, within the thrust limits."""
+        lim = self.cfg.limits
+        u = self.cfg.g / self.st.k_hat
+        return min(max(u, lim.thrust_min), lim.thrust_max) if math.isfinite(u) else 0.0
+
+    def failsafe_hold(self) -> tuple[float, tuple[float, float, float]]:
+        """The plant link is lost: freeze the controller and the maneuver clock and hold the
+        hover thrust with zero torque (zero outputs if no maneuver runs); returns the output."""
+        if self.running and not self.frozen:
+            self.c.failsafes += 1
+            self.frozen = True
+            self.reply = (self.hover_thrust(), ZERO_TAU)
+        return self.reply
+
+    def failsafe_clear(self) -> None:
+        """States arrive again: the next frame continues the maneuver where it was frozen."""
+        if self.frozen:
+            self.frozen = False
+            self._resync = True
 
     @property
     def t(self) -> float:
@@ -182,14 +218,21 @@ class FirmwareCore:
             if time_usec == last:
                 c.duplicates += 1
                 return self.reply
+            if time_usec < last and last - time_usec <= LATE_WINDOW_US:
+                c.late += 1  # a reordered datagram: the newer state is already in use
+                return self.reply
             if time_usec < last:
                 c.resets += 1
                 if self.running:
                     self.notify("plant reset detected (time went backwards): maneuver stopped")
                     self.stop()
                 last = None
+            elif self._resync or self.frozen:
+                pass  # the blackout is not a missed-frame gap: it is skipped below
             elif time_usec - last > self.expected_dt_us * 3 // 2:
                 c.missed += (time_usec - last) // self.expected_dt_us - 1
+        if self.frozen:  # a state during the failsafe ends it
+            self.failsafe_clear()
         self.last_usec = time_usec
         self.meas = m
         if not self.running:
@@ -197,9 +240,16 @@ class FirmwareCore:
         cfg = self.cfg
         if self._start_pending or last is None:
             self._start_pending = False
+            self._resync = False
             self.t0_usec = time_usec
             rho0 = 0.0 if self.flying_mission is not None else self.values["MAN_RHO0"]
             self.st = initial_state(self.values["MAN_KHAT0"], rho0)
+        elif self._resync:
+            # after a failsafe: the maneuver clock skips the blackout (t continues from where it
+            # froze) and the controller advances by one nominal period, not over the gap
+            self._resync = False
+            self.t0_usec += time_usec - last - self.expected_dt_us
+            self.st = advance(cfg, self.st, self.ev, self.expected_dt_us / 1e6)
         else:
             self.st = advance(cfg, self.st, self.ev, (time_usec - last) / 1e6)
         st = self.st

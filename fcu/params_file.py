@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -137,45 +136,14 @@ def _fault_save_stall() -> float:
     return s if math.isfinite(s) and s > 0 else 0.0
 
 
-def _atomic_write_stalling(path: Path, data: bytes, stall: float) -> None:
-    """``fcu.atomic.atomic_write_bytes`` with a sleep of ``stall`` s between the fsync of the
-    temporary file and the rename (a local copy of its steps: ``fcu.atomic`` has no hook)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        time.sleep(stall)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    try:
-        dfd = os.open(path.parent, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(dfd)
-    except OSError:
-        pass
-    finally:
-        os.close(dfd)
-
-
 def write_params(path: Path | str, values: Mapping[str, float], sysid: int = 1,
                  compid: int = 1) -> None:
     """Write ``{name: value}`` to ``path`` in ``.params`` format, atomically (see the module
     docstring for the ``FCU_FAULT_SAVE_STALL`` fault-injection hook)."""
     data = format_params(values, sysid, compid).encode("utf-8")
     stall = _fault_save_stall()
-    if stall:
-        _atomic_write_stalling(Path(path), data, stall)
-    else:
-        atomic_write_bytes(Path(path), data)
+    atomic_write_bytes(Path(path), data,
+                       before_rename=(lambda: time.sleep(stall)) if stall else None)
 
 
 def _parse_int(field: str, what: str, lo: int, hi: int) -> int:
