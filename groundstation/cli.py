@@ -3,6 +3,7 @@
     gcs simulate SCENARIO --out DIR [--duration S] [--rate HZ] [--transient S]
     gcs scenarios            list the built-in scenarios
     gcs params [--markdown]  print the parameter table
+    gcs bench [--json FILE] [--quick]  every performance figure in one run
 
 Exit codes: 0 success, 2 bad input (the message names what is wrong; nothing is written),
 1 a run that failed.
@@ -269,9 +270,11 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--markdown", action="store_true", help="as a Markdown table")
     pp.set_defaults(func=cmd_params)
 
+    from groundstation.bench import add_parser as add_bench_parser
     from groundstation.commands import add_parsers
 
     add_parsers(sub)
+    add_bench_parser(sub)
     return ap
 
 

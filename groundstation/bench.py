@@ -1,0 +1,476 @@
+"""``gcs bench``: every performance figure of the project, measured in one run.
+
+    gcs bench [--json FILE] [--quick]
+
+Figures (medians where a measurement is repeated; JSON keys in brackets):
+
+- [control_step_us] median and p99 of one ``fcu.control.step`` call, timed at every step of
+  the paper scenario's closed loop (the states the plant really produces, the controller state
+  that goes with them);
+- [simulate_rtf] real-time factor of the paper scenario in one process at its default rate
+  (``groundstation.simulate.run_closed_loop``);
+- [udp_pingpong_steps_per_s] round trips per second of a bare UDP ping-pong between two Python
+  processes on 127.0.0.1, the machine's bound for a lockstep step;
+- [lockstep_steps_per_s] control steps per second of the full stack (fcu and sim-bridge
+  processes, MAVLink, control, plant) in lockstep, counted from the maneuver's simulated time;
+  [lockstep_vs_pingpong] its ratio to the ping-pong;
+- [sitl_rtf] real-time factor of ``gcs sitl paper`` at the default rate (the flight phase of
+  ``groundstation.sitl.fly``, the same flights as lockstep_steps_per_s);
+- [realtime_jitter_us] the firmware in ``--mode realtime`` at 250, 500 and 1000 Hz against a
+  ``--realtime`` bridge, armed and flying the paper, while a ground station on both of its
+  ground-station links (gcs and api port) streams every telemetry message at 50 Hz and keeps
+  reading: the period error p50 / p99 / max [us] and the overruns from the firmware's exit line
+  (SIGTERM, stderr). The firmware counts every tick since it started, so its few seconds of
+  connection and parameter upload are in the figures too.
+
+Every process binds ports the kernel reported free; all files live in temporary directories.
+--quick shortens every run (simulate and flights 20 s, real time 10 s per rate, ping-pong 1 s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import re
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+PAYLOAD = b"x" * 64
+REALTIME_RATES = (250, 500, 1000)
+STREAM_INTERVAL_US = 20000  # 50 Hz
+EXIT_LINE = re.compile(r"overruns (\d+), period error p50 (\d+) us, p99 (\d+) us, max (\d+) us")
+STEPS = re.compile(r"steps (\d+)")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Run lengths of one bench run."""
+
+    simulate_s: float = 200.0  # simulated seconds per in-process run (and the step timing)
+    repeats: int = 3  # simulate runs, ping-pongs and lockstep flights
+    pingpong_s: float = 3.0  # wall seconds per ping-pong
+    flight_s: float = 200.0  # simulated seconds per lockstep flight
+    realtime_s: float = 30.0  # wall seconds of flight per real-time rate
+
+
+FULL = Plan()
+QUICK = Plan(simulate_s=20.0, pingpong_s=1.0, flight_s=20.0, realtime_s=10.0)
+
+
+def _log(text: str) -> None:
+    print(f"bench: {text}", file=sys.stderr, flush=True)
+
+
+def free_ports(n: int) -> list[int]:
+    """``n`` distinct UDP ports on 127.0.0.1 the kernel handed out as free (bound to port 0
+    together, then released for the processes that will bind them)."""
+    socks = []
+    try:
+        for _ in range(n):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            socks.append(s)
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def _percentile(sorted_xs: list[float], q: float) -> float:
+    return sorted_xs[min(len(sorted_xs) - 1, int(q * (len(sorted_xs) - 1)))]
+
+
+# -- in process ------------------------------------------------------------------------------
+def control_step_us(duration: float) -> dict[str, float]:
+    """Time ``fcu.control.step`` at every step of the paper's closed loop for ``duration`` s.
+
+    The loop is the one ``gcs simulate`` flies (the firmware's controller configuration, the
+    plant integrated with the held command); only the step call is inside the clock.
+    """
+    from fcu.control import Measurement, initial_state, step
+    from fcu.firmware import FirmwareCore
+    from groundstation.scenario import load_scenario
+    from sim_bridge.plant import rk4_step
+
+    sc = load_scenario("paper")
+    core = FirmwareCore(sc.params, sc.rate)
+    cfg = core.cfg
+    st = initial_state(core.values["MAN_KHAT0"], core.values["MAN_RHO0"])
+    dt_us = int(round(1e6 / sc.rate))
+    dt = dt_us / 1e6
+    n = int(round(duration * 1e6 / dt_us))
+    s = sc.initial
+    clock = time.perf_counter_ns
+    samples = []
+    for k in range(n):
+        m = Measurement(s[0:3], s[3:6], s[6:9], s[9:12])
+        a = clock()
+        st, ev = step(cfg, st, m, k * dt, dt)
+        samples.append(clock() - a)
+        s = rk4_step(s, ev.u, ev.tau, sc.plant, dt)
+    samples.sort()
+    return {"median": statistics.median(samples) / 1000.0,
+            "p99": _percentile(samples, 0.99) / 1000.0}
+
+
+def simulate_rtf(duration: float, repeats: int) -> list[float]:
+    """Real-time factors of ``repeats`` in-process runs of the paper at its default rate."""
+    from groundstation.scenario import load_scenario
+    from groundstation.simulate import run_closed_loop
+
+    sc = load_scenario("paper")
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run_closed_loop(sc, duration, sc.rate)
+        out.append(duration / (time.perf_counter() - t0))
+    return out
+
+
+# -- UDP ping-pong ---------------------------------------------------------------------------
+def _echo(port_q, stop_after: float) -> None:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port_q.put(s.getsockname()[1])
+    s.settimeout(stop_after)
+    try:
+        while True:
+            data, addr = s.recvfrom(2048)
+            if data == b"stop":
+                return
+            s.sendto(data, addr)
+    except TimeoutError:
+        return
+    finally:
+        s.close()
+
+
+def udp_pingpong(seconds: float) -> float:
+    """Round trips per second between this process and an echo process (one 64-byte datagram
+    each way per round trip), over ``seconds`` of wall time after a warm-up."""
+    ctx = mp.get_context("spawn")  # no fork of a process that may run threads
+    q = ctx.Queue()
+    p = ctx.Process(target=_echo, args=(q, seconds + 30.0), daemon=True)
+    p.start()
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        port = q.get(timeout=30)
+        s.connect(("127.0.0.1", port))
+        s.settimeout(5.0)
+        for _ in range(1000):  # warm up
+            s.send(PAYLOAD)
+            s.recv(2048)
+        n = 0
+        t0 = time.perf_counter()
+        end = t0 + seconds
+        while True:
+            for _ in range(200):
+                s.send(PAYLOAD)
+                s.recv(2048)
+            n += 200
+            if time.perf_counter() >= end:
+                break
+        rate = n / (time.perf_counter() - t0)
+        s.send(b"stop")
+        return rate
+    finally:
+        s.close()
+        p.join(5)
+        if p.is_alive():
+            p.terminate()
+            p.join(5)
+
+
+# -- lockstep SITL ---------------------------------------------------------------------------
+def sitl_flight(duration: float) -> tuple[float, float]:
+    """Fly ``gcs sitl paper`` in lockstep at the default rate for ``duration`` simulated s on
+    free ports; return (control steps per second, real-time factor) of the flight phase."""
+    from groundstation.scenario import load_scenario
+    from groundstation.sitl import Ports, fly
+
+    sc = load_scenario("paper")
+    plant, gcs, api = free_ports(3)
+    with tempfile.TemporaryDirectory(prefix="gcs-bench-") as d:
+        res = fly(sc, "paper", Path(d), duration, sc.rate, False, Ports(plant, gcs, api))
+    dt_us = int(round(1e6 / sc.rate))
+    steps = duration * 1e6 / dt_us  # frames of simulated time flown
+    return steps / res["wall"], duration / res["wall"]
+
+
+# -- real time -------------------------------------------------------------------------------
+class _Reader(threading.Thread):
+    """Keeps reading one ground-station link, counting messages by type."""
+
+    def __init__(self, client, stop: threading.Event) -> None:
+        super().__init__(daemon=True)
+        self.client = client
+        self.stop_event = stop
+        self.counts: Counter[str] = Counter()
+        self.error: BaseException | None = None
+
+    def run(self) -> None:
+        try:
+            while not self.stop_event.is_set():
+                for m in self.client.recv(0.02):
+                    self.counts[m.get_type()] += 1
+        except BaseException as e:  # noqa: BLE001 - reported by the caller
+            self.error = e
+
+
+def _upload_scenario(client, sc) -> None:
+    """The scenario's parameters (those that differ) and mission, as ``fly`` uploads them."""
+    from groundstation.client import ClientError
+    from groundstation.mission_client import upload_mission
+    from groundstation.sitl import _same
+
+    current = client.param_list()
+    refused = []
+    for name, value in sc.params.items():
+        if name in current and _same(current[name], value):
+            continue
+        ok, echoed, reason = client.param_set(name, value)
+        if not ok:
+            refused.append(f"{name}: {reason or f'echo {echoed!r}'}")
+    if refused:
+        raise ClientError("upload refused: " + "; ".join(refused))
+    if sc.waypoints:
+        upload_mission(client, sc.mission_items())
+
+
+def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
+    """Fly the paper in real time at ``rate`` Hz for ``seconds`` of wall time with two
+    ground-station clients streaming at 50 Hz; the firmware's period error and overruns.
+
+    Returns p50, p99, max [us], overruns, and (not in the JSON) steps, the ATTITUDE rate
+    received on each link [Hz].
+    """
+    from fcu import streams
+    from groundstation.client import ClientError, VehicleClient
+    from groundstation.scenario import load_scenario
+    from groundstation.sitl import ProcessDied, _spawn, stop_children
+
+    sc = load_scenario("paper")
+    plant, gcs, api = free_ports(3)
+    with tempfile.TemporaryDirectory(prefix="gcs-bench-") as d:
+        out = Path(d)
+        children = []
+        clients: list[VehicleClient] = []
+        stop = threading.Event()
+        readers: list[_Reader] = []
+        try:
+            children.append(_spawn("sim-bridge", [
+                "-m", "sim_bridge.bridge", "paper", "--port", str(plant), "--rate", f"{rate:g}",
+                "--realtime", "--quiet"], out / "sim-bridge.log"))
+            fcu = _spawn("fcu", [
+                "-m", "fcu.app", "--mode", "realtime", "--rate", f"{rate:g}", "--plant",
+                f"127.0.0.1:{plant}", "--gcs-port", str(gcs), "--api-port", str(api),
+                "--params", str(out / "fcu.params"), "--log-dir", str(out / "logs")],
+                out / "fcu.log")
+            children.append(fcu)
+
+            def alive() -> None:
+                for c in children:
+                    c.check()
+
+            for port in (gcs, api):
+                clients.append(VehicleClient("127.0.0.1", port))
+            for c in clients:
+                deadline = time.monotonic() + 15.0
+                while True:
+                    alive()
+                    try:
+                        c.wait_heartbeat(0.5)
+                        break
+                    except ClientError:
+                        if time.monotonic() > deadline:
+                            raise ClientError(f"no heartbeat from the firmware at {c.where} "
+                                              "within 15 s") from None
+            main = clients[0]
+            _upload_scenario(main, sc)
+            for c in clients:
+                for mid in streams.DEFAULT_INTERVALS:
+                    if c.set_message_interval(mid, STREAM_INTERVAL_US) != 0:
+                        raise ClientError(f"SET_MESSAGE_INTERVAL {mid} refused on {c.where}")
+            deadline = time.monotonic() + 10.0  # the plant's state reaches the firmware
+            while not any(m.get_type() == "LOCAL_POSITION_NED" for m in main.recv(0.05)):
+                alive()
+                if time.monotonic() > deadline:
+                    raise RuntimeError("no plant state reached the firmware within 10 s")
+            if main.arm() != 0:
+                raise ClientError(f"arming refused: {main.last_reason}")
+            if main.start() != 0:
+                raise ClientError(f"start refused: {main.last_reason}")
+            readers = [_Reader(c, stop) for c in clients]
+            for r in readers:
+                r.start()
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < seconds:
+                alive()
+                for r in readers:
+                    if r.error is not None:
+                        raise r.error
+                time.sleep(0.1)
+            counts = [Counter(r.counts) for r in readers]
+            span = time.monotonic() - t0
+            alive()
+            os.killpg(fcu.proc.pid, signal.SIGTERM)  # still flying: its exit line is the result
+            try:
+                fcu.proc.wait(15)
+            except subprocess.TimeoutExpired:
+                raise RuntimeError("the firmware did not exit within 15 s of SIGTERM") from None
+        finally:
+            stop.set()
+            for r in readers:
+                r.join(5)
+            stop_children(children)
+            for c in clients:
+                c.close()
+        text = (out / "fcu.log").read_text(errors="replace")
+    line = next((ln for ln in reversed(text.splitlines()) if "exit:" in ln), "")
+    m = EXIT_LINE.search(line)
+    if not m:
+        raise ProcessDied(f"no period-error summary in the firmware's exit line: {line!r}")
+    steps = STEPS.search(line)
+    n_steps = int(steps.group(1)) if steps else 0
+    if n_steps == 0:
+        raise RuntimeError(f"the firmware ran no control step at {rate:g} Hz: {line!r}")
+    return {"p50": int(m.group(2)), "p99": int(m.group(3)), "max": int(m.group(4)),
+            "overruns": int(m.group(1)), "steps": n_steps,
+            "rx_hz": [c["ATTITUDE"] / span for c in counts]}
+
+
+# -- the whole bench -------------------------------------------------------------------------
+def run(plan: Plan) -> tuple[dict, dict]:
+    """Every figure; returns (the JSON document, details for the table)."""
+    detail: dict = {"plan": plan}
+    _log(f"control step along {plan.simulate_s:g} s of the paper's closed loop")
+    step = control_step_us(plan.simulate_s)
+
+    _log(f"simulate: paper, {plan.repeats} x {plan.simulate_s:g} s")
+    sim = simulate_rtf(plan.simulate_s, plan.repeats)
+    detail["simulate_runs"] = sim
+
+    _log(f"UDP ping-pong: {plan.repeats} x {plan.pingpong_s:g} s")
+    pp = [udp_pingpong(plan.pingpong_s) for _ in range(plan.repeats)]
+    detail["pingpong_runs"] = pp
+
+    flights = []
+    for i in range(plan.repeats):
+        _log(f"lockstep flight {i + 1}/{plan.repeats}: gcs sitl paper, {plan.flight_s:g} s")
+        flights.append(sitl_flight(plan.flight_s))
+    steps = [f[0] for f in flights]
+    rtf = [f[1] for f in flights]
+    detail["lockstep_runs"] = steps
+    detail["sitl_runs"] = rtf
+
+    jitter = {}
+    for rate in REALTIME_RATES:
+        _log(f"real time at {rate} Hz: {plan.realtime_s:g} s, two 50 Hz ground-station links")
+        j = realtime_jitter(rate, plan.realtime_s)
+        detail[f"rt{rate}"] = j
+        jitter[str(rate)] = {k: j[k] for k in ("p50", "p99", "max", "overruns")}
+
+    ping = statistics.median(pp)
+    lock = statistics.median(steps)
+    doc = {
+        "control_step_us": step,
+        "simulate_rtf": statistics.median(sim),
+        "udp_pingpong_steps_per_s": ping,
+        "lockstep_steps_per_s": lock,
+        "lockstep_vs_pingpong": lock / ping,
+        "sitl_rtf": statistics.median(rtf),
+        "realtime_jitter_us": jitter,
+    }
+    return doc, detail
+
+
+def _runs(xs: list[float], fmt: str) -> str:
+    return "runs " + ", ".join(format(x, fmt) for x in xs)
+
+
+def print_table(doc: dict, detail: dict, wall: float) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    plan: Plan = detail["plan"]
+    t = Table(title=f"gcs bench (paper, 500 Hz; medians of {plan.repeats} where repeated)")
+    t.add_column("figure")
+    t.add_column("value", justify="right")
+    t.add_column("detail")
+    cs = doc["control_step_us"]
+    t.add_row("control_step_us", f"{cs['median']:.1f}",
+              f"median; p99 {cs['p99']:.1f} us, every step of {plan.simulate_s:g} s")
+    t.add_row("simulate_rtf", f"{doc['simulate_rtf']:.1f}x",
+              f"{plan.simulate_s:g} s in process; {_runs(detail['simulate_runs'], '.1f')}")
+    t.add_row("udp_pingpong_steps_per_s", f"{doc['udp_pingpong_steps_per_s']:.0f}",
+              _runs(detail["pingpong_runs"], ".0f"))
+    t.add_row("lockstep_steps_per_s", f"{doc['lockstep_steps_per_s']:.0f}",
+              f"{plan.flight_s:g} s flights; {_runs(detail['lockstep_runs'], '.0f')}")
+    t.add_row("lockstep_vs_pingpong", f"{doc['lockstep_vs_pingpong']:.3f}", "")
+    t.add_row("sitl_rtf", f"{doc['sitl_rtf']:.1f}x", _runs(detail["sitl_runs"], ".1f"))
+    for rate, j in doc["realtime_jitter_us"].items():
+        d = detail[f"rt{rate}"]
+        rx = "/".join(f"{x:.0f}" for x in d["rx_hz"])
+        t.add_row(f"realtime_jitter_us {rate} Hz", f"p50 {j['p50']}",
+                  f"p99 {j['p99']}, max {j['max']} us, overruns {j['overruns']}; "
+                  f"{d['steps']} steps, ATTITUDE rx {rx} Hz (gcs/api)")
+    try:
+        load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        load = "?"
+    t.caption = f"wall {wall:.0f} s; {os.cpu_count()} CPUs, load average {load}"
+    Console().print(t)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from groundstation.client import ClientError
+    from groundstation.sitl import ProcessDied
+
+    plan = QUICK if args.quick else FULL
+    t0 = time.perf_counter()
+    try:
+        doc, detail = run(plan)
+    except (ClientError, ProcessDied, RuntimeError, OSError) as e:
+        print(f"gcs: error: bench: {e}", file=sys.stderr)
+        return 1
+    wall = time.perf_counter() - t0
+    print_table(doc, detail, wall)
+    if args.json:
+        from fcu.atomic import atomic_write_bytes
+
+        atomic_write_bytes(Path(args.json), (json.dumps(doc, indent=2) + "\n").encode())
+        _log(f"wrote {args.json}")
+    return 0
+
+
+def add_parser(sub) -> None:
+    """Register ``gcs bench`` on the ``gcs`` subparsers."""
+    bp = sub.add_parser("bench", help="measure every performance figure in one run")
+    bp.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    bp.add_argument("--quick", action="store_true",
+                    help="short runs (20 s simulate and flights, 10 s per real-time rate)")
+    bp.set_defaults(func=cmd_bench)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m groundstation.bench`` (the same as ``gcs bench``)."""
+    ap = argparse.ArgumentParser(prog="gcs bench")
+    sub = ap.add_subparsers(dest="command")
+    add_parser(sub)
+    args = ap.parse_args(["bench", *(argv if argv is not None else sys.argv[1:])])
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
