@@ -4,6 +4,7 @@ the step in fcu.firmware.
     fcu [--mode lockstep|realtime] [--rate HZ] [--plant HOST:PORT] [--bind ADDR]
         [--gcs-port 14550] [--api-port 14540] [--sysid 1] [--params FILE] [--log-dir DIR]
         [--plant-timeout S] [--gcs-timeout S] [--gcs-loss-action continue|hold|land]
+        [--signing-key FILE]
 
 Links (all UDP, MAVLink 2, common dialect):
   plant   sends HEARTBEAT (1 Hz wall) to the bridge at --plant; receives ODOMETRY, answers each
@@ -75,14 +76,16 @@ class Firmware:
                  gcs_ports: tuple[int, ...] = (14550, 14540), sysid: int = 1,
                  params_file: Path | None = None, log_dir: Path | None = None,
                  plant_timeout: float = PLANT_TIMEOUT_S, gcs_timeout: float = 0.0,
-                 gcs_loss_action: str = "hold") -> None:
+                 gcs_loss_action: str = "hold", signing_key: bytes | None = None) -> None:
         self.mode = mode
         self.lockstep = mode == "lockstep"
         self.rate = rate
         self.sysid = sysid
         self.t_boot = time.monotonic()
         self.plant = UdpLink(bind=(bind, 0), remote=plant, sysid=sysid, compid=1)
-        self.gcs = [UdpLink(bind=(bind, p), sysid=sysid, compid=1) for p in gcs_ports]
+        self.signing = signing_key is not None
+        self.gcs = [UdpLink(bind=(bind, p), sysid=sysid, compid=1, signing_key=signing_key)
+                    for p in gcs_ports]
         self.sched = {id(link): streams.StreamSchedule() for link in self.gcs}
         self._addr_link: dict[Addr, UdpLink] = {}
         self.params = ParamServer(params_file, sysid, 1, send=self._send_to,
@@ -352,10 +355,12 @@ class Firmware:
     # -- receive --------------------------------------------------------------------------
     def handle_gcs(self, link: UdpLink, now: float) -> None:
         msgs = link.recv(now)
-        if msgs:
-            self._gcs_heard(now)
+        if msgs and (not link.signing or any(m.get_signed() for m, _ in msgs)):
+            self._gcs_heard(now)  # with signing, only a signed message proves the link
         while link.new_peers:  # greet a new ground station with a HEARTBEAT before answering
             link.send(self.heartbeat(), link.new_peers.pop())
+        while link.notices:  # the first refusal of each kind by signing on this link
+            self.statustext(link.notices.pop(0))
         for msg, addr in msgs:
             self._addr_link[addr] = link
             mtype = msg.get_type()
@@ -419,7 +424,7 @@ class Firmware:
             if 0.0 < d <= 1.0:  # simulated time passed (a bigger jump is a new plant's clock)
                 self.gcs_silence_fw += d
             self.fw_time = time_usec / 1e6
-        self._check_gcs(time.monotonic())
+        self._check_gcs()
         self.stream(self.fw_time)
 
     def _fw_usec(self) -> int:
@@ -472,7 +477,7 @@ class Firmware:
         u, tau = self.core.failsafe_hold()
         self.plant.send(wire.actuator_message(self._fw_usec(), u, tau, self.core.armed,
                                               self.core.running, False))
-        self._check_gcs(time.monotonic())
+        self._check_gcs()
         self.stream(self.fw_time)
 
     def _gcs_heard(self, now: float) -> None:
@@ -491,9 +496,9 @@ class Firmware:
         wall in real time."""
         return self.gcs_silence_fw if self.lockstep else now - self.gcs_heard_wall
 
-    def _check_gcs(self, now: float) -> None:
+    def _check_gcs(self) -> None:
         if (self.gcs_timeout <= 0.0 or self.gcs_lost or not self.gcs_heard
-                or self.gcs_silence(now) <= self.gcs_timeout):
+                or self.gcs_silence(time.monotonic()) <= self.gcs_timeout):
             return
         self.gcs_lost = True
         core = self.core
@@ -501,14 +506,15 @@ class Firmware:
             self.statustext("ground station link lost (no maneuver running)")
             return
         action = self.gcs_loss_action
+        at = f"t = {core.t:.3f} s"
         if action == "continue":
-            self.statustext("ground station link lost: continuing the maneuver")
+            self.statustext(f"ground station link lost: continuing the maneuver ({at})")
             return
         if not core.paused:
             core.pause()
             self.gcs_held = True
-        self.statustext("ground station link lost: holding on the path" + (
-            " (landing is not modelled for this plant)" if action == "land" else ""),
+        self.statustext(f"ground station link lost: holding on the path ({at}" + (
+            "; landing is not modelled for this plant)" if action == "land" else ")"),
             M.MAV_SEVERITY_CRITICAL)
 
     # -- loops ----------------------------------------------------------------------------
@@ -592,7 +598,7 @@ class Firmware:
             elif self._newest is not None:
                 self.step(self._fw_usec(), self._newest[1])
             else:
-                self._check_gcs(now)
+                self._check_gcs()
                 self.stream(self.fw_time)
             self._poll(0.0, now)
 
@@ -609,6 +615,11 @@ class Firmware:
                 p = lambda q: js[min(len(js) - 1, int(q * (len(js) - 1)))]  # noqa: E731
                 parts.append(f"overruns {self.overruns}, period error p50 {p(0.5):.0f} us, "
                              f"p99 {p(0.99):.0f} us, max {js[-1]:.0f} us")
+        if self.signing:
+            st = [g.stats for g in self.gcs]
+            parts.append(f"signing refused: unsigned {sum(x.rejected_unsigned for x in st)}, "
+                         f"bad signature {sum(x.rejected_bad_signature for x in st)}, replay "
+                         f"{sum(x.rejected_replay for x in st)}")
         return "; ".join(parts)
 
     def close(self) -> None:
@@ -641,6 +652,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--gcs-loss-action", choices=GCS_LOSS_ACTIONS, default="hold",
                     help="what a lost ground-station link does to a running maneuver "
                          "(default hold)")
+    ap.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
+                    help="MAVLink 2 signing key file (64 hexadecimal characters): sign what the "
+                    "ground-station links send, refuse unsigned parameter writes, commands and "
+                    "mission uploads")
     return ap
 
 
@@ -663,11 +678,24 @@ def main(argv: list[str] | None = None) -> int:
     if errors:
         print(f"fcu: error: {errors[0]}", file=sys.stderr)
         return 2
+    key = None
+    if args.signing_key is not None:
+        from fcu.signing import key_file_warning, load_key
+
+        try:
+            key = load_key(args.signing_key)
+        except ValueError as e:  # names the file, never its content
+            print(f"fcu: error: {e}", file=sys.stderr)
+            return 2
+        warning = key_file_warning(args.signing_key)
+        if warning:
+            print(f"fcu: warning: {warning}", file=sys.stderr)
     params_file = args.params or Path(f"parameters_sys{args.sysid}.params")
     try:
         fw = Firmware(args.mode, args.rate, args.plant, args.bind, (args.gcs_port, args.api_port),
                       args.sysid, params_file, args.log_dir, plant_timeout=args.plant_timeout,
-                      gcs_timeout=args.gcs_timeout, gcs_loss_action=args.gcs_loss_action)
+                      gcs_timeout=args.gcs_timeout, gcs_loss_action=args.gcs_loss_action,
+                      signing_key=key)
     except OSError as e:
         print(f"fcu: error: cannot open a port: {e}", file=sys.stderr)
         return 2
@@ -680,7 +708,8 @@ def main(argv: list[str] | None = None) -> int:
     here = fw.plant.address
     print(f"fcu: sysid {args.sysid}, {args.mode} at {args.rate:g} Hz, plant "
           f"{args.plant[0]}:{args.plant[1]} (from {here[0]}:{here[1]}), gcs "
-          f"{args.bind}:{args.gcs_port}, api {args.bind}:{args.api_port}", file=sys.stderr,
+          f"{args.bind}:{args.gcs_port}, api {args.bind}:{args.api_port}"
+          + (", signing required" if key is not None else ""), file=sys.stderr,
           flush=True)
     try:
         fw.run()

@@ -6,6 +6,15 @@ station. Each datagram is decoded on its own (UDP carries whole frames; a trunca
 not glue onto the next datagram), with pymavlink's robust parsing; anything that is not a valid
 message (bad CRC, bad length, garbage, a message id unknown to the common dialect, a decoder
 exception) is counted in ``stats`` and dropped.
+
+MAVLink 2 signing (``signing_key``, see ``fcu.signing``): everything sent is signed; a received
+message of a ``protected`` type (``fcu.signing.PROTECTED``: parameter writes, commands except the
+read-only requests, mission writes, setpoints...) is refused unless its signature is valid and
+its timestamp newer than the last of its stream: refused messages are dropped and counted
+(``stats.rejected_unsigned``, ``rejected_bad_signature``, ``rejected_replay``, all also in
+``rx_dropped``), and the first refusal of each kind on the link leaves a line in ``notices``
+for the owner to report. Other messages are accepted signed or not. The signing state (stream
+timestamps, this end's clock) lives on the parser object and survives the per-datagram reset.
 """
 
 from __future__ import annotations
@@ -15,6 +24,8 @@ import socket
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
+
+from fcu import signing as sig
 
 Addr = tuple[str, int]
 
@@ -29,11 +40,27 @@ class LinkStats:
     tx_messages: int = 0
     tx_errors: int = 0
     by_reason: dict[str, int] = field(default_factory=dict)
+    # protected messages refused by signing (each also counted in rx_dropped)
+    rejected_unsigned: int = 0
+    rejected_bad_signature: int = 0
+    rejected_replay: int = 0
 
     def drop(self, reason: str) -> None:
         self.rx_dropped += 1
         key = reason.split(" ")[0][:40] if reason else "unknown"
         self.by_reason[key] = self.by_reason.get(key, 0) + 1
+
+    def reject(self, verdict: str) -> None:
+        """Count one protected message refused for ``verdict`` (fcu.signing.UNSIGNED,
+        BAD_SIGNATURE or REPLAY)."""
+        name = f"rejected_{verdict}"
+        setattr(self, name, getattr(self, name) + 1)
+        self.drop(name)
+
+    @property
+    def rejected(self) -> int:
+        """Protected messages refused by signing, all kinds."""
+        return self.rejected_unsigned + self.rejected_bad_signature + self.rejected_replay
 
 
 class UdpLink:
@@ -41,11 +68,19 @@ class UdpLink:
 
     ``bind``: local (host, port) to listen on (port 0 picks a free one); ``remote``: a fixed peer
     to send to (optional: otherwise replies go to whoever last sent a valid message, see
-    ``peers``). ``sysid``/``compid`` are this end's MAVLink identity.
+    ``peers``). ``sysid``/``compid`` are this end's MAVLink identity. ``signing_key``: the 32-byte
+    secret to sign with and to require on the ``protected`` message types (None: no signing);
+    ``unsigned_commands``: the COMMAND_LONG/COMMAND_INT commands accepted unsigned all the same;
+    ``link_id``: the signature's link id of what this end sends.
     """
 
     def __init__(self, bind: Addr = ("127.0.0.1", 0), remote: Addr | None = None,
-                 sysid: int = 1, compid: int = 1, rcvbuf: int = 4 << 20) -> None:
+                 sysid: int = 1, compid: int = 1, rcvbuf: int = 4 << 20,
+                 signing_key: bytes | None = None, protected: frozenset[str] = sig.PROTECTED,
+                 unsigned_commands: frozenset[int] = sig.UNSIGNED_COMMANDS,
+                 link_id: int = 0) -> None:
+        if signing_key is not None and len(signing_key) != sig.KEY_BYTES:
+            raise ValueError(f"a signing key has {sig.KEY_BYTES} bytes")
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
@@ -57,8 +92,16 @@ class UdpLink:
         self.remote = remote
         self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
-        self._rx = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self._rx = sig.SigningParser(None, srcSystem=sysid, srcComponent=compid)
         self._rx.robust_parsing = True
+        self.signing = signing_key is not None
+        self._protected_ids = sig.message_ids(protected)
+        self._command_ids = sig.message_ids(sig.COMMAND_MESSAGES)
+        self._unsigned_commands = frozenset(unsigned_commands)
+        self.notices: list[str] = []  # first refusal of each kind, for the owner to report
+        self._noticed: set[str] = set()
+        if signing_key is not None:
+            sig.setup(self.mav, self._rx, signing_key, link_id)
         self.stats = LinkStats()
         self.peers: dict[Addr, float] = {}  # peer address -> time of its last valid message
         self.new_peers: list[Addr] = []  # peers heard for the first time, for the owner to greet
@@ -68,6 +111,10 @@ class UdpLink:
     def address(self) -> Addr:
         return self.sock.getsockname()
 
+    def __repr__(self) -> str:
+        return (f"UdpLink({self.sock.getsockname() if self.sock.fileno() >= 0 else 'closed'}, "
+                f"signing {'on' if self.signing else 'off'})")
+
     def fileno(self) -> int:
         return self.sock.fileno()
 
@@ -76,7 +123,11 @@ class UdpLink:
 
     # -- sending --------------------------------------------------------------------------
     def pack(self, msg: mavlink.MAVLink_message) -> bytes:
-        """Encode ``msg`` with this end's identity and the next sequence number."""
+        """Encode ``msg`` with this end's identity and the next sequence number (signed, with
+        a timestamp newer than every one sent or received before, when signing)."""
+        if self.signing:
+            s = self.mav.signing
+            s.timestamp = max(s.timestamp, sig.now_timestamp())
         data = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256  # pymavlink advances it only in send()
         return data
@@ -125,11 +176,37 @@ class UdpLink:
             if (isinstance(m, mavlink.MAVLink_bad_data) or m.get_msgId() < 0
                     or m.get_type().startswith(("BAD_DATA", "UNKNOWN"))):
                 self.stats.drop(getattr(m, "reason", "bad data"))
+            elif self.signing and self._needs_signature(m) \
+                    and getattr(m, "signing_verdict", sig.UNSIGNED) != sig.SIGNED_OK:
+                self._refuse(m, getattr(m, "signing_verdict", sig.UNSIGNED))
             else:
                 out.append(m)
         if rx.buf_len() > 0:  # a truncated frame at the end of the datagram
             self.stats.drop("truncated")
         return out
+
+    def _needs_signature(self, m: mavlink.MAVLink_message) -> bool:
+        mid = m.get_msgId()
+        if mid not in self._protected_ids:
+            return False
+        if mid in self._command_ids:
+            try:
+                return int(m.command) not in self._unsigned_commands
+            except (AttributeError, TypeError, ValueError):
+                return True
+        return True
+
+    _NOTICES = {
+        sig.UNSIGNED: "unsigned {} refused: signing is required",
+        sig.BAD_SIGNATURE: "{} with a bad signature refused: wrong signing key?",
+        sig.REPLAY: "replayed {} refused: its signing timestamp is not newer than the last",
+    }
+
+    def _refuse(self, m: mavlink.MAVLink_message, verdict: str) -> None:
+        self.stats.reject(verdict)
+        if verdict not in self._noticed:
+            self._noticed.add(verdict)
+            self.notices.append(self._NOTICES[verdict].format(m.get_type()))
 
     def recv(self, now: float = 0.0,
              max_datagrams: int = 256) -> list[tuple[mavlink.MAVLink_message, Addr]]:

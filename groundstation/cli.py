@@ -87,6 +87,10 @@ def cmd_sitl(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} exists and is not a directory")
+    if args.signing_key is not None:  # a bad key file is bad input: nothing starts
+        from groundstation.commands import signing_key_from
+
+        signing_key_from(args.signing_key)
     base = Ports(args.plant_port, args.gcs_port, args.api_port)
     vehicles = [(i + 1, base.instance(i), out if n == 1 else out / f"vehicle{i + 1}")
                 for i in range(n)]
@@ -108,7 +112,8 @@ def cmd_sitl(args: argparse.Namespace) -> int:
                 results[sysid] = fly(sc, args.scenario, vout, duration, rate, args.realtime,
                                      ports, progress=lambda t, T: bar.update(task,
                                                                              completed=t / T),
-                                     sysid=sysid, cancel=cancel)
+                                     sysid=sysid, cancel=cancel,
+                                     signing_key_file=args.signing_key)
             except Cancelled:
                 errors[sysid] = "cancelled"
             except Exception as e:  # noqa: BLE001 - reported per vehicle below
@@ -254,6 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--plant-port", type=int, default=4560, help="sim-bridge UDP port")
     st.add_argument("--gcs-port", type=int, default=14550, help="firmware ground-station port")
     st.add_argument("--api-port", type=int, default=14540, help="firmware API port")
+    st.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
+                    help="MAVLink 2 signing key file: the firmware requires signed writes and "
+                    "commands, this ground station signs with it")
     st.set_defaults(func=cmd_sitl)
 
     pl = sub.add_parser("plot", help="redraw Figures 3-6 from a telemetry.csv or a .tlog")

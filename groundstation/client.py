@@ -20,6 +20,11 @@ Protocols (https://mavlink.io/en/services/):
 
 Every failure (no answer within the timeout, a socket error) raises ``ClientError(message)``.
 
+Signing: with ``signing_key`` (the 32-byte secret, ``fcu.signing.load_key``) every message sent
+is MAVLink 2 signed (link id 0, timestamps from the wall clock), as a vehicle started with
+``fcu --signing-key`` requires for parameter writes, commands and mission uploads. What the
+vehicle sends is read whether it is signed or not. The key is never logged or shown.
+
 Telemetry log: with ``tlog`` set to a binary file, every message received and sent is appended
 in the .tlog format MAVProxy and QGroundControl write (and ``mavlogdump.py`` reads): an 8-byte
 big-endian timestamp in microseconds since the Unix epoch, then the message's raw bytes.
@@ -122,12 +127,14 @@ class VehicleClient:
     ``host``/``port``: the vehicle's ground-station port. ``target_system``/``target_component``:
     the vehicle's MAVLink identity. ``tlog``: optional binary file every message received and
     sent is appended to (.tlog format). ``bind``: local address (default: loopback for a loopback
-    vehicle, all interfaces otherwise; port 0 picks a free one).
+    vehicle, all interfaces otherwise; port 0 picks a free one). ``signing_key``: the 32-byte
+    MAVLink 2 signing secret to sign everything sent with (None: unsigned).
     """
 
     def __init__(self, host: str = DEFAULT_ADDR[0], port: int = DEFAULT_ADDR[1],
                  target_system: int = 1, target_component: int = 1,
-                 tlog: BinaryIO | None = None, bind: Addr | None = None) -> None:
+                 tlog: BinaryIO | None = None, bind: Addr | None = None,
+                 signing_key: bytes | None = None) -> None:
         try:
             ip = socket.gethostbyname(host)
         except OSError as e:
@@ -136,9 +143,10 @@ class VehicleClient:
             bind = ("127.0.0.1", 0) if ip.startswith("127.") else ("0.0.0.0", 0)
         try:
             self.link = UdpLink(bind=bind, remote=(ip, port), sysid=GCS_SYSID,
-                                compid=GCS_COMPID)
+                                compid=GCS_COMPID, signing_key=signing_key)
         except OSError as e:
             raise ClientError(f"cannot open a UDP socket on {bind[0]}:{bind[1]}: {e}") from None
+        self.signing = signing_key is not None
         self.remote: Addr = (ip, port)
         self.where = f"{host}:{port}"
         self.target_system = target_system

@@ -14,7 +14,10 @@ Common options: ``--connect HOST:PORT`` (the vehicle's ground-station port, defa
 127.0.0.1:(14550 + sysid - 1), PX4's instance scheme), ``--sysid N`` (the vehicle's system
 id, default 1), ``--timeout S`` (how long
 to wait for the vehicle's answers; a parameter list gets the whole time, a single request or
-command a third of it per attempt, three attempts; default 3 s).
+command a third of it per attempt, three attempts; default 3 s), ``--signing-key FILE`` (sign
+everything sent with the MAVLink 2 key in FILE, 64 hexadecimal characters, as a vehicle started
+with ``fcu --signing-key`` requires for parameter writes, commands and mission uploads; a bad
+file is bad input, exit 2).
 
 Errors: bad input raises ``groundstation.cli.UsageError`` (exit 2, nothing sent); a vehicle that
 does not answer raises ``groundstation.client.ClientError`` (exit 1); a refused parameter or
@@ -74,10 +77,28 @@ def instance_port(sysid: int, base: int = DEFAULT_ADDR[1]) -> int:
     return base + sysid - 1
 
 
+def signing_key_from(path: str | Path | None) -> bytes | None:
+    """The key of ``--signing-key FILE`` (None without the option); a bad file is a UsageError
+    naming it (never its content); a file others can read gets a warning on stderr."""
+    if path is None:
+        return None
+    from fcu.signing import key_file_warning, load_key
+
+    try:
+        key = load_key(path)
+    except ValueError as e:
+        raise _usage_error(str(e)) from None
+    warning = key_file_warning(path)
+    if warning:
+        print(f"gcs: warning: {warning}", file=sys.stderr)
+    return key
+
+
 def _connect(args: argparse.Namespace, tlog: Any = None) -> VehicleClient:
     host, port = args.connect if args.connect is not None else (
         DEFAULT_ADDR[0], instance_port(args.sysid))
-    return VehicleClient(host, port, target_system=args.sysid, tlog=tlog)
+    key = signing_key_from(getattr(args, "signing_key", None))
+    return VehicleClient(host, port, target_system=args.sysid, tlog=tlog, signing_key=key)
 
 
 def _per_try(args: argparse.Namespace) -> float:
@@ -580,6 +601,9 @@ def _common() -> argparse.ArgumentParser:
                    help="the vehicle's system id (default 1)")
     g.add_argument("--timeout", type=positive("--timeout"), default=3.0, metavar="S",
                    help="seconds to wait for the vehicle's answers (default 3)")
+    g.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
+                   help="MAVLink 2 signing key file (64 hexadecimal characters): sign "
+                   "everything sent, as a vehicle started with fcu --signing-key requires")
     return c
 
 

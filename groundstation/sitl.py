@@ -9,6 +9,10 @@ firmware's maneuver clock passes the duration; disarm; stop both processes; then
 outputs as ``gcs simulate`` from the firmware's onboard log (every control step, exactly what
 the firmware computed), truncated at t = duration.
 
+Signing: with ``signing_key_file`` the firmware is started with ``--signing-key FILE`` (it then
+refuses unsigned parameter writes, commands and mission uploads) and this ground station signs
+everything it sends with the same key.
+
 Clean shutdown always: on success, on Ctrl-C, and when either process dies (then it says which
 and exits non-zero). No orphan processes, every port freed.
 """
@@ -26,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fcu.onboard_log import read_log
+from fcu.signing import load_key
 from groundstation.client import ClientError, VehicleClient
 from groundstation.mission_client import upload_mission
 from groundstation.scenario import Scenario
@@ -113,11 +118,15 @@ def stop_children(children: list[Child], grace: float = 5.0) -> None:
 
 
 def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realtime: bool,
-        ports: Ports, progress=None, sysid: int = 1, cancel: threading.Event | None = None) -> dict:
+        ports: Ports, progress=None, sysid: int = 1, cancel: threading.Event | None = None,
+        signing_key_file: Path | None = None) -> dict:
     """Fly the scenario through the SITL stack; returns the onboard rows and timing info.
+    ``signing_key_file``: a MAVLink 2 signing key file for the firmware and this ground station
+    (ValueError naming it, before anything starts, if it is not a valid key file).
 
     Raises ProcessDied, ClientError or RuntimeError on failure, always after cleaning up.
     """
+    key = load_key(signing_key_file) if signing_key_file is not None else None
     out.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix="fcu-", dir=out))
     children: list[Child] = []
@@ -133,6 +142,8 @@ def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realti
                     f"{rate:g}", "--plant", f"127.0.0.1:{ports.plant}", "--gcs-port",
                     str(ports.gcs), "--api-port", str(ports.api), "--sysid", str(sysid),
                     "--params", str(work / "params.params"), "--log-dir", str(work / "logs")]
+        if signing_key_file is not None:
+            fcu_args += ["--signing-key", str(Path(signing_key_file).resolve())]
         children.append(_spawn("fcu", fcu_args, out / "fcu.log"))
 
         def alive() -> None:
@@ -141,7 +152,8 @@ def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realti
             for c in children:
                 c.check()
 
-        client = VehicleClient("127.0.0.1", ports.gcs, target_system=sysid, tlog=tlog)
+        client = VehicleClient("127.0.0.1", ports.gcs, target_system=sysid, tlog=tlog,
+                               signing_key=key)
         deadline = time.monotonic() + 15.0
         while True:
             alive()

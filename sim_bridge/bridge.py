@@ -37,6 +37,16 @@ sends its own HEARTBEAT (MAV_TYPE_GENERIC, MAV_AUTOPILOT_INVALID) at 1 Hz wall. 
 message whose LOCKSTEP flag disagrees with the bridge's mode is counted as a mismatch and used.
 Everything else arriving is ignored; garbage is dropped by UdpLink.
 
+Fault injection (``--loss P --dup P --reorder P --delay MS --fault-seed N``, as ArduPilot's
+SIM_UART_LOSS): every state datagram sent (resends included) and every actuator reply received
+is lost with probability ``loss``, duplicated with ``dup``, or held back and delivered after the
+next one with ``reorder`` (receive-side faults act on the decoded reply); ``delay`` adds a fixed
+latency to every state datagram through a small send queue (the loop never sleeps for it).
+The fate of the i-th datagram of each direction depends only on (seed, direction, i), so a run
+is reproducible given --fault-seed. Counted in the exit line (lost_tx, lost_rx, ...). In lockstep
+the faults only cost time: a lost frame or reply is resent, a duplicate is answered by the
+firmware without a step, a late one is stale. See docs/faults.md.
+
 Frames: the state is the plant's ENU/FLU 12-tuple; the wire is NED/FRD (fcu.wire converts).
 """
 
@@ -44,10 +54,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import random
 import select
 import signal
 import sys
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import TextIO
 
@@ -91,6 +103,80 @@ class BridgeStats:
     switches: int = 0  # firmware address changes after the first
 
 
+@dataclass(frozen=True)
+class FaultSpec:
+    """Link faults to inject: probabilities per datagram (0..1), delay [s], RNG seed."""
+
+    loss: float = 0.0
+    dup: float = 0.0
+    reorder: float = 0.0
+    delay: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("loss", "dup", "reorder"):
+            p = getattr(self, name)
+            if not (math.isfinite(p) and 0.0 <= p <= 1.0):
+                raise ValueError(f"{name} must be a probability within [0, 1], got {p!r}")
+        if not (math.isfinite(self.delay) and 0.0 <= self.delay <= 10.0):
+            raise ValueError(f"delay must be within [0, 10] s, got {self.delay!r}")
+
+    @property
+    def active(self) -> bool:
+        return bool(self.loss or self.dup or self.reorder or self.delay)
+
+
+@dataclass
+class FaultStats:
+    """What the fault injector did (counts of datagrams)."""
+
+    lost_tx: int = 0  # state datagrams never sent
+    dup_tx: int = 0  # state datagrams sent twice
+    reordered_tx: int = 0  # state datagrams held and sent after the next one
+    lost_rx: int = 0  # actuator replies dropped after decoding
+    dup_rx: int = 0  # actuator replies handled twice
+    reordered_rx: int = 0  # actuator replies held and handled after the next one
+    delayed: int = 0  # state datagrams that went through the delay queue
+
+
+class FaultInjector:
+    """Decides the fate of each datagram of one direction ("tx" or "rx").
+
+    Three uniform draws per datagram, always (loss, dup, reorder), from an RNG per direction
+    seeded with (seed, direction): the i-th datagram's fate depends on nothing else.
+    """
+
+    def __init__(self, spec: FaultSpec, stats: FaultStats) -> None:
+        self.spec = spec
+        self.stats = stats
+        self._rng = {d: random.Random(f"{spec.seed}/{d}") for d in ("tx", "rx")}
+        self._held: dict[str, object] = {}
+
+    def route(self, direction: str, item: object) -> list:
+        """What to deliver now in place of ``item``: nothing (lost, or held back), the item
+        (twice if duplicated), followed by a datagram held back earlier."""
+        rng = self._rng[direction]
+        spec = self.spec
+        lost = rng.random() < spec.loss
+        dup = rng.random() < spec.dup
+        reorder = rng.random() < spec.reorder
+        st = self.stats
+        if lost:  # a held datagram waits for the next one that really goes out
+            setattr(st, f"lost_{direction}", getattr(st, f"lost_{direction}") + 1)
+            return []
+        out = [item, item] if dup else [item]
+        if dup:
+            setattr(st, f"dup_{direction}", getattr(st, f"dup_{direction}") + 1)
+        held = self._held.pop(direction, None)
+        if held is not None:
+            return out + [held]
+        if reorder:
+            setattr(st, f"reordered_{direction}", getattr(st, f"reordered_{direction}") + 1)
+            self._held[direction] = item
+            return out[1:]
+        return out
+
+
 class Bridge:
     """The plant endpoint of the plant link.
 
@@ -98,7 +184,7 @@ class Bridge:
     of frame 0; ``rate`` [Hz]: frame rate (dt_us = round(1e6 / rate)); ``mode``: "lockstep" or
     "realtime"; ``link``: a bound UdpLink (the bridge sends with explicit addresses only).
     ``substeps``: RK4 sub-steps per frame; ``resend_timeout`` [s wall]: lockstep resend period;
-    ``quiet``: no notices on ``log``.
+    ``quiet``: no notices on ``log``. ``faults``: link faults to inject (FaultSpec).
 
     Drive it with :meth:`run` (until :meth:`stop`), or step by step in lockstep with
     :meth:`wait_for_firmware` and :meth:`step_lockstep`.
@@ -106,7 +192,8 @@ class Bridge:
 
     def __init__(self, params: PlantParams, initial: State, rate: float, mode: str,
                  link: UdpLink, *, substeps: int = 1, resend_timeout: float = 0.05,
-                 quiet: bool = False, log: TextIO | None = None) -> None:
+                 quiet: bool = False, log: TextIO | None = None,
+                 faults: FaultSpec | None = None) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if not (math.isfinite(rate) and rate > 0.0):
@@ -139,6 +226,12 @@ class Bridge:
         self.firmware: Addr | None = None
         self.stats = BridgeStats()
         self.command: Command = IDLE  # realtime: the newest command
+        self.faults = faults if faults is not None else FaultSpec()
+        self.fault_stats = FaultStats()
+        self._inject = FaultInjector(self.faults, self.fault_stats) if self.faults.active \
+            else None
+        self._delay = self.faults.delay
+        self._txq: deque[tuple[float, bytes, Addr]] = deque()  # (due [s monotonic], data, to)
 
         self._stop = False
         self._rlist = [link.fileno()]
@@ -181,10 +274,16 @@ class Bridge:
         extra = ""
         if self.realtime:
             extra = f" overruns={s.overruns} resyncs={s.resyncs}"
+        f = self.fault_stats
+        faults = ""
+        if self.faults.active:
+            faults = (f" lost_tx={f.lost_tx} lost_rx={f.lost_rx} dup_tx={f.dup_tx} "
+                      f"dup_rx={f.dup_rx} reordered_tx={f.reordered_tx} "
+                      f"reordered_rx={f.reordered_rx} delayed={f.delayed}")
         return (f"sim-bridge: stopped ({self.mode}, {self.rate:g} Hz): frames={s.frames} "
                 f"sim={self.sim_time:.6f} s resends={s.resends} stale={s.stale} bad={s.bad} "
                 f"mismatches={s.mismatches}{extra} ignored={s.ignored} "
-                f"dropped={self.link.stats.rx_dropped} wall={wall:.3f} s")
+                f"dropped={self.link.stats.rx_dropped}{faults} wall={wall:.3f} s")
 
     def _notice(self, text: str) -> None:
         if not self.quiet and self.log is not None:
@@ -197,15 +296,38 @@ class Bridge:
         self._frame = self.link.pack(msg)
         self._frame_k = self.k
         self._reply = None
-        self.link.send_bytes(self._frame, self.firmware)
+        self._xmit(self._frame, now)
         self.stats.sent += 1
         self._sent_at = now
 
     def _resend_frame(self, now: float) -> None:
         if self._frame is not None:
-            self.link.send_bytes(self._frame, self.firmware)
+            self._xmit(self._frame, now)
             self.stats.sent += 1
         self._sent_at = now
+
+    def _xmit(self, data: bytes, now: float) -> None:
+        """Send one state datagram to the firmware through the fault injector and delay queue."""
+        if self._inject is None:
+            self.link.send_bytes(data, self.firmware)
+            return
+        for d in self._inject.route("tx", data):
+            if self._delay > 0.0:
+                self._txq.append((now + self._delay, d, self.firmware))
+                self.fault_stats.delayed += 1
+            else:
+                self.link.send_bytes(d, self.firmware)
+
+    def _flush_txq(self, now: float) -> None:
+        """Send the delayed datagrams that are due."""
+        q = self._txq
+        while q and q[0][0] <= now:
+            _, data, to = q.popleft()
+            self.link.send_bytes(data, to)
+
+    def _txq_due(self) -> float:
+        """[s monotonic] when the next delayed datagram is due (inf if none)."""
+        return self._txq[0][0] if self._txq else math.inf
 
     def _heartbeat(self, now: float) -> None:
         if self.firmware is not None:
@@ -221,30 +343,38 @@ class Bridge:
                 if addr != self.firmware:
                     self.stats.ignored += 1
                     continue
-                if bool(msg.flags & LOCKSTEP) == self.realtime:
-                    self.stats.mismatches += 1
-                if self.realtime:
-                    cmd = actuator_from_message(msg)
-                    if cmd is None:
-                        self.stats.bad += 1
-                        cmd = IDLE
-                    self.command = cmd
-                    self._heard_at = now
-                elif self._reply is None and self._frame_k == self.k \
-                        and msg.time_usec == self.k * self.dt_us:
-                    cmd = actuator_from_message(msg)
-                    if cmd is None:
-                        self.stats.bad += 1
-                        cmd = IDLE
-                    self._reply = cmd
-                    self._heard_at = now
+                if self._inject is None:
+                    self._on_actuators(msg, now)
                 else:
-                    self.stats.stale += 1
+                    for m in self._inject.route("rx", msg):
+                        self._on_actuators(m, now)
             elif mid == _ID_HEARTBEAT:
                 if addr != self.firmware:
                     self._new_firmware(addr, now)
             else:
                 self.stats.ignored += 1
+
+    def _on_actuators(self, msg: mavlink.MAVLink_hil_actuator_controls_message,
+                      now: float) -> None:
+        if bool(msg.flags & LOCKSTEP) == self.realtime:
+            self.stats.mismatches += 1
+        if self.realtime:
+            cmd = actuator_from_message(msg)
+            if cmd is None:
+                self.stats.bad += 1
+                cmd = IDLE
+            self.command = cmd
+            self._heard_at = now
+        elif self._reply is None and self._frame_k == self.k \
+                and msg.time_usec == self.k * self.dt_us:
+            cmd = actuator_from_message(msg)
+            if cmd is None:
+                self.stats.bad += 1
+                cmd = IDLE
+            self._reply = cmd
+            self._heard_at = now
+        else:
+            self.stats.stale += 1
 
     def _new_firmware(self, addr: Addr, now: float) -> None:
         first = self.firmware is None
@@ -314,16 +444,20 @@ class Bridge:
         now = time.monotonic()
         t_end = None if max_wait is None else now + max_wait
         link_wait = self._wait
+        # a delayed frame is not overdue before its round trip could have happened
+        timeout = self.resend_timeout + self._delay
         while self._reply is None:
             if self._stop:
                 return False
             if now >= self._hb_due:
                 self._heartbeat(now)
-            resend_at = self._sent_at + self.resend_timeout
+            if self._txq:
+                self._flush_txq(now)
+            resend_at = self._sent_at + timeout
             if now >= resend_at:
                 self._resend_frame(now)
                 self.stats.resends += 1
-                resend_at = now + self.resend_timeout
+                resend_at = now + timeout
                 if not self.quiet:
                     self._check_silence(now)
             if t_end is not None and now >= t_end:
@@ -332,6 +466,8 @@ class Bridge:
                     return False
                 break
             deadline = resend_at if resend_at < self._hb_due else self._hb_due
+            if self._txq and self._txq[0][0] < deadline:
+                deadline = self._txq[0][0]
             if t_end is not None and t_end < deadline:
                 deadline = t_end
             if link_wait(deadline - now):
@@ -370,9 +506,11 @@ class Bridge:
                 now = time.monotonic()
                 if now >= self._hb_due:
                     self._heartbeat(now)
+                if self._txq:
+                    self._flush_txq(now)
                 if now >= deadline or self._stop:
                     break
-                if self._wait(min(deadline, self._hb_due) - now):
+                if self._wait(min(deadline, self._hb_due, self._txq_due()) - now):
                     self._pump(time.monotonic())
             if self._stop:
                 return
@@ -429,6 +567,20 @@ def _positive(text: str) -> float:
     return x
 
 
+def _probability(text: str) -> float:
+    x = _finite(text)
+    if not 0.0 <= x <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be a probability within [0, 1], got {text!r}")
+    return x
+
+
+def _delay_ms(text: str) -> float:
+    x = _finite(text)
+    if not 0.0 <= x <= 10000.0:
+        raise argparse.ArgumentTypeError(f"must be within [0, 10000] ms, got {text!r}")
+    return x
+
+
 def _int_range(lo: int, hi: int):
     def parse(text: str) -> int:
         try:
@@ -468,6 +620,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--compid", type=_int_range(1, 255), default=51,
                    help="MAVLink component id (default 51)")
     p.add_argument("--quiet", action="store_true", help="no notices on stderr (summary only)")
+    f = p.add_argument_group("link faults (per datagram, both directions; see docs/faults.md)")
+    f.add_argument("--loss", type=_probability, default=0.0, metavar="P",
+                   help="probability that a state frame sent or an actuator reply received is "
+                        "lost (default 0)")
+    f.add_argument("--dup", type=_probability, default=0.0, metavar="P",
+                   help="probability that a datagram is duplicated (default 0)")
+    f.add_argument("--reorder", type=_probability, default=0.0, metavar="P",
+                   help="probability that a datagram is held and delivered after the next one "
+                        "(default 0)")
+    f.add_argument("--delay", type=_delay_ms, default=0.0, metavar="MS",
+                   help="fixed extra latency of every state frame sent [ms] (default 0)")
+    f.add_argument("--fault-seed", type=_int_range(0, 2**63 - 1), default=0, metavar="N",
+                   help="seed of the fault pattern (default 0): same seed, same faults")
     return p
 
 
@@ -502,8 +667,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sim-bridge: argument --bind/--port: cannot bind {a.bind}:{a.port}: {reason}",
               file=err)
         return 2
+    faults = FaultSpec(a.loss, a.dup, a.reorder, a.delay / 1000.0, a.fault_seed)
     bridge = Bridge(plant, initial, rate, REALTIME_MODE if a.realtime else LOCKSTEP_MODE, link,
-                    substeps=a.substeps, resend_timeout=a.resend_timeout, quiet=a.quiet, log=err)
+                    substeps=a.substeps, resend_timeout=a.resend_timeout, quiet=a.quiet, log=err,
+                    faults=faults)
 
     def on_signal(signum: int, frame: object) -> None:
         bridge.stop()
@@ -518,6 +685,9 @@ def main(argv: list[str] | None = None) -> int:
     bridge._notice(f"{sc.name}: m={plant.m:g} kg g={plant.g:g} m/s^2 J={plant.J}, "
                    f"{bridge.mode} at {bridge.rate:g} Hz (dt {bridge.dt_us} us); listening on "
                    f"{host}:{port}, waiting for the firmware's HEARTBEAT")
+    if faults.active:
+        bridge._notice(f"injecting link faults: loss {a.loss:g}, dup {a.dup:g}, reorder "
+                       f"{a.reorder:g}, delay {a.delay:g} ms, seed {a.fault_seed}")
     try:
         bridge.run()
     finally:

@@ -100,8 +100,10 @@ def test_firmware_survives_hostile_input_on_every_port(tmp_path):
         while time.monotonic() < end and len(rows) < 20:
             rows += [m.data[0] for m in c.recv(0.05) if m.get_type() == "DEBUG_FLOAT_ARRAY"]
         assert len(rows) >= 20 and rows[-1] > rows[0]
+        # the hostile SET_MESSAGE_INTERVALs may have switched SYS_STATUS off: back to default
+        assert c.set_message_interval(M.MAVLINK_MSG_ID_SYS_STATUS, 0) == 0
         status = None
-        end = time.monotonic() + 3
+        end = time.monotonic() + 10
         while status is None and time.monotonic() < end:
             status = next((m for m in c.recv(0.1) if m.get_type() == "SYS_STATUS"), None)
         assert status is not None and status.errors_comm > 0
