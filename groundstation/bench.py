@@ -258,7 +258,7 @@ def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
     from fcu import streams
     from groundstation.client import ClientError, VehicleClient
     from groundstation.scenario import load_scenario
-    from groundstation.sitl import ProcessDied, _spawn, stop_children
+    from groundstation.sitl import ProcessDied, _spawn, stop_children, wait_for_vehicle
 
     sc = load_scenario("paper")
     plant, gcs, api = free_ports(3)
@@ -286,16 +286,7 @@ def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
             for port in (gcs, api):
                 clients.append(VehicleClient("127.0.0.1", port))
             for c in clients:
-                deadline = time.monotonic() + 15.0
-                while True:
-                    alive()
-                    try:
-                        c.wait_heartbeat(0.5)
-                        break
-                    except ClientError:
-                        if time.monotonic() > deadline:
-                            raise ClientError(f"no heartbeat from the firmware at {c.where} "
-                                              "within 15 s") from None
+                wait_for_vehicle(c, alive)
             main = clients[0]
             _upload_scenario(main, sc)
             for c in clients:

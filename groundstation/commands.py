@@ -667,25 +667,3 @@ def add_parsers(sub: Any) -> None:
                     help="seconds to watch (default: until Ctrl-C)")
     wp.set_defaults(func=cmd_watch)
 
-
-def _main_for_tests(argv: list[str]) -> int:
-    """``gcs`` with just these commands (until groundstation.cli registers them): the same
-    error mapping, exit 2 for bad input, 1 for a vehicle that does not answer."""
-    from groundstation.cli import UsageError
-    from groundstation.scenario import ScenarioError
-
-    ap = argparse.ArgumentParser(prog="gcs")
-    sub = ap.add_subparsers(dest="command", required=True)
-    add_parsers(sub)
-    args = ap.parse_args(argv)
-    try:
-        return args.func(args)
-    except (ScenarioError, UsageError) as e:
-        print(f"gcs: error: {e}", file=sys.stderr)
-        return 2
-    except ClientError as e:
-        print(f"gcs: error: {e}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("gcs: interrupted", file=sys.stderr)
-        return 130

@@ -97,6 +97,21 @@ def _spawn(name: str, argv: list[str], log: Path) -> Child:
     return Child(name, proc, log)
 
 
+def wait_for_vehicle(client: VehicleClient, alive, timeout: float = 15.0) -> None:
+    """Wait for the firmware's heartbeat, calling ``alive()`` (which raises when a process of
+    the stack died) between tries. Raises ClientError after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while True:
+        alive()
+        try:
+            client.wait_heartbeat(0.5)
+            return
+        except ClientError:
+            if time.monotonic() > deadline:
+                raise ClientError(f"no heartbeat from the firmware at {client.where} within "
+                                  f"{timeout:g} s") from None
+
+
 def stop_children(children: list[Child], grace: float = 5.0) -> None:
     """SIGTERM every child's process group, wait, then SIGKILL what is left."""
     for c in children:
@@ -154,15 +169,7 @@ def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realti
 
         client = VehicleClient("127.0.0.1", ports.gcs, target_system=sysid, tlog=tlog,
                                signing_key=key)
-        deadline = time.monotonic() + 15.0
-        while True:
-            alive()
-            try:
-                client.wait_heartbeat(0.5)
-                break
-            except ClientError:
-                if time.monotonic() > deadline:
-                    raise ClientError("no heartbeat from the firmware within 15 s") from None
+        wait_for_vehicle(client, alive)
 
         current = client.param_list()
         refused = []

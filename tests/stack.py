@@ -27,6 +27,19 @@ def env() -> dict[str, str]:
     return env
 
 
+def free_ports(n: int) -> list[int]:
+    """n distinct UDP ports nobody is bound to right now."""
+    socks = []
+    for _ in range(n):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        socks.append(s)
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    return ports
+
+
 def free_port() -> int:
     """A UDP port nobody is bound to right now."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:

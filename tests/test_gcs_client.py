@@ -1,8 +1,7 @@
 """The ground station against the real firmware process (and the real plant bridge): parameters,
 arming, the maneuver, recording. Every program runs as its own OS process, as in the field.
 
-The gcs commands run through ``python -m groundstation.cli`` once groundstation.cli registers
-them (``add_parsers``), else through the test runner ``groundstation.commands._main_for_tests``.
+The gcs commands run as ``python -m groundstation.cli``.
 """
 
 from __future__ import annotations

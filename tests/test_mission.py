@@ -7,7 +7,6 @@ upload keeping the old mission, a flight reporting MISSION_ITEM_REACHED)."""
 from __future__ import annotations
 
 import math
-import socket
 import time
 
 import numpy as np
@@ -24,7 +23,7 @@ from groundstation.scenario import load_scenario
 from groundstation.simulate import run_closed_loop
 from groundstation.telemetry import COLUMNS, read_csv
 from tests.conftest import run_gcs
-from tests.stack import flying_stack
+from tests.stack import flying_stack, free_ports
 
 WP, SPEED = M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_DO_CHANGE_SPEED
 SQUARE = [(0.0, 0.0, 1.0), (2.0, 0.0, 1.0), (2.0, 2.0, 1.0), (0.0, 2.0, 1.0), (0.0, 0.0, 1.0)]
@@ -243,18 +242,6 @@ def test_square_in_process_derivatives_are_consistent(square_flight):
 
 
 # -- gcs sitl square --------------------------------------------------------------------------
-def free_ports(n: int) -> list[int]:
-    socks = []
-    for _ in range(n):
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.bind(("127.0.0.1", 0))
-        socks.append(s)
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
-
-
 def test_gcs_sitl_square_reports_progress_and_matches_simulate(tmp_path):
     from pymavlink import mavutil
 

@@ -18,18 +18,7 @@ import pytest
 
 from groundstation.telemetry import COLUMNS, read_csv
 from tests.conftest import ROOT, run_gcs
-
-
-def free_ports(n: int) -> list[int]:
-    socks = []
-    for _ in range(n):
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.bind(("127.0.0.1", 0))
-        socks.append(s)
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
+from tests.stack import free_ports
 
 
 def port_args(ports: list[int]) -> list[str]:
