@@ -460,7 +460,9 @@ def test_realtime_free_runs_on_the_wall_clock() -> None:
         last = frames[-1]
         fall = (last.time_usec - switch_t) / 1e6
         z = state_of(last)[2]
-        late = 2 * dt_us / 1e6  # the command may reach the plant a tick or two late
+        # the command reaches the plant a tick or two late, more when the 2-core machine is
+        # busy (seen: 12 ticks with a benchmark running beside the suite)
+        late = 20 * dt_us / 1e6
         assert Z0 - 0.5 * G * fall**2 - 1e-6 <= z <= Z0 - 0.5 * G * (fall - late) ** 2 + 1e-6
         assert z < Z0 - 0.01
         rc, _ = b.terminate()
