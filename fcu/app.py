@@ -540,15 +540,21 @@ class Firmware:
                 self.handle_gcs(g, t0)
         self._busy += time.monotonic() - t0
 
+    def _services(self, now: float, next_hk: float) -> float:
+        """Wall-clock work of both loops: 1 Hz housekeeping, parameter and mission protocol
+        timers. Returns the next housekeeping time."""
+        if now >= next_hk:
+            self.housekeeping(now)
+            next_hk = now + 1.0
+        self.params.tick(now)
+        self.missions.tick(now)
+        return next_hk
+
     def _run_lockstep(self) -> None:
         next_hk = time.monotonic()
         while not self.stop_requested:
             now = time.monotonic()
-            if now >= next_hk:
-                self.housekeeping(now)
-                next_hk = now + 1.0
-            self.params.tick(now)
-            self.missions.tick(now)
+            next_hk = self._services(now, next_hk)
             timeout = 0.002 if self.params_busy() else min(0.05, next_hk - now)
             self._poll(timeout, now)
 
@@ -564,11 +570,7 @@ class Firmware:
         prev_tick = None
         while not self.stop_requested:
             now = time.monotonic()
-            if now >= next_hk:
-                self.housekeeping(now)
-                next_hk = now + 1.0
-            self.params.tick(now)
-            self.missions.tick(now)
+            next_hk = self._services(now, next_hk)
             if now < next_tick:
                 self._poll(min(next_tick - now, 0.002 if self.params_busy() else 0.05), now)
                 continue

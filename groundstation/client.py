@@ -44,7 +44,7 @@ from typing import BinaryIO
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu.mavlink_link import Addr, UdpLink
-from fcu.param_server import f32, int32_to_wire
+from fcu.param_server import f32, f32_str, int32_to_wire
 from fcu.params import BY_NAME
 
 M = mavlink
@@ -93,20 +93,10 @@ def wire_value(name: str, value: float) -> float:
 
 def format_value(value: float) -> str:
     """Render a parameter value: ints as ints, floats as the shortest text that reads back as the
-    same float32."""
+    same float32 (``fcu.param_server.f32_str``)."""
     if isinstance(value, int):
         return str(value)
-    if not math.isfinite(value):
-        return repr(value)
-    for digits in range(1, 18):
-        s = f"{value:.{digits}g}"
-        if f32(float(s)) == f32(value):
-            break
-    else:
-        return repr(value)
-    if "e" in s and 1e-4 <= abs(value) < 1e16:  # 20, not 2e+01
-        s = repr(float(s)).removesuffix(".0")
-    return s
+    return f32_str(f32(value)) if math.isfinite(value) else repr(value)
 
 
 def result_name(result: int) -> str:

@@ -57,7 +57,7 @@ def running(tmp: Path, plant_port: int | None = None) -> Iterator[Fw]:
 
 
 def temporaries(d: Path) -> list[Path]:
-    """Temporary files of an atomic write of the store (``.p.params.XXXX.tmp``)."""
+    """Temporary files of an atomic write of the store (``.p.params.<random>.tmp``)."""
     return sorted(d.glob(f".{STORE}.*.tmp"))
 
 
