@@ -16,7 +16,8 @@ metres, so the vehicle comes to a hold at the last waypoint.
 
 ``build_plan`` refuses, with a reason, what the controller cannot fly: fewer than two
 waypoints, unsupported frames or commands, consecutive duplicate waypoints, a tangent
-|r_d^rho| that comes near zero (v_s divides by it), a curvature demand beyond LIM_TILT, or a
+|r_d^rho| that comes near zero (v_s divides by it), a curvature demand beyond LIM_TILT or a
+thrust for it beyond LIM_THR_MAX (with the starting mass 1/MAN_KHAT0), or a
 speed beyond MIS_SPEED_MAX.
 """
 
@@ -127,4 +128,11 @@ def build_plan(items: list[MissionItem], values: dict[str, float]) -> MissionPla
         return (f"turns need up to {accel:.3g} m/s^2 of lateral acceleration at "
                 f"{smax:g} m/s {near(path.knots[worst])}, more than g tan(LIM_TILT) = "
                 f"{amax:.3g}: slow down or smooth the path")
+    # thrust for that turn with the mass the firmware starts from (1 / MAN_KHAT0)
+    g = values["MAN_G"]
+    u = math.sqrt(g * g + accel * accel) / values["MAN_KHAT0"]
+    if u > values["LIM_THR_MAX"]:
+        return (f"turns need about {u:.3g} N of thrust {near(path.knots[worst])} (mass "
+                f"1/MAN_KHAT0), more than LIM_THR_MAX = {values['LIM_THR_MAX']:g} N: slow down "
+                "or smooth the path")
     return MissionPlan(path, speed, tuple(seqs), tuple(items))

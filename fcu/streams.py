@@ -7,7 +7,8 @@ Intervals are per link and settable with MAV_CMD_SET_MESSAGE_INTERVAL (interval 
 disables; 0 restores the default).
 
 Frames: positions and attitudes are sent in NED/FRD as MAVLink defines them (fcu.frames).
-NAMED_VALUE_FLOAT carries m_hat [kg], rho [-], w_s [1/s] and v_s [1/s]; in real time also
+NAMED_VALUE_FLOAT carries m_hat [kg], rho [-], w_s [1/s], v_s [1/s] and sat_count (steps on
+which a guard saturated, fcu.control.outer_loop.SAT_*); in real time also
 jitter_us (the largest period error since the previous report [us]) and overruns (a count).
 DEBUG_FLOAT_ARRAY named
 "maneuver" (off by default) carries one full telemetry row (groundstation.telemetry columns
@@ -161,6 +162,8 @@ def build(mid: int, fw, time_boot_ms: int) -> list[M.MAVLink_message]:
                M.MAVLink_named_value_float_message(time_boot_ms, b"rho", st.rho),
                M.MAVLink_named_value_float_message(time_boot_ms, b"w_s", st.w_s),
                M.MAVLink_named_value_float_message(time_boot_ms, b"v_s", ev.v_s)]
+        out.append(M.MAVLink_named_value_float_message(
+            time_boot_ms, b"sat_count", float(sum(core.c.saturations.values()))))
         if not fw.lockstep:  # real time: the loop's health since the last report
             out.append(M.MAVLink_named_value_float_message(time_boot_ms, b"jitter_us",
                                                            fw.jitter_window_max))

@@ -101,3 +101,20 @@ def test_gcs_watch_shows_the_flight(tmp_path):
         for part in ("state ARMED AUTO.MISSION", "r (ENU) [m] (", "m_hat [kg] ", "mission item",
                      "|eta - eta_d| [rad] 0.", "link heartbeat"):
             assert part in last, last
+
+
+def test_saturations_are_counted_and_streamed(tmp_path):
+    """A thrust limit below hover saturates u; the count reaches the ground station."""
+    with flying_stack(tmp_path) as fw, fw.client() as c:
+        ok, _, reason = c.param_set("LIM_THR_MAX", 15.0)
+        assert ok, reason
+        assert c.arm() == M.MAV_RESULT_ACCEPTED and c.start() == M.MAV_RESULT_ACCEPTED
+        sat = 0.0
+        end = time.monotonic() + 15.0
+        while time.monotonic() < end and sat <= 0.0:
+            for m in c.recv(0.05):
+                if m.get_type() == "NAMED_VALUE_FLOAT" and m.name.rstrip("\0") == "sat_count":
+                    sat = m.value
+        assert sat > 0.0
+        assert c.disarm() == M.MAV_RESULT_ACCEPTED
+    assert "saturations: thrust" in fw.stderr.read_text()

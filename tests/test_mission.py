@@ -395,3 +395,12 @@ def test_upload_during_a_mission_flight_is_refused_and_progress_stays_consistent
             i, seq = (int(x) for x in t.removeprefix("reached waypoint ").strip(")").split(
                 " (item "))
             assert square[i] == seq, texts
+
+
+def test_turn_needing_more_thrust_than_the_limit_is_refused():
+    # the tilt is allowed (LIM_TILT 80 deg) but the thrust for the turn is not
+    reason = refused(mission(SQUARE, {0: 4.0}), LIM_TILT=math.radians(80), LIM_THR_MAX=25.0,
+                     MAN_KHAT0=0.5)
+    assert "N of thrust" in reason and "LIM_THR_MAX = 25 N" in reason and "near item" in reason
+    assert isinstance(build_plan(mission(SQUARE, {0: 4.0}), values(
+        LIM_TILT=math.radians(80), LIM_THR_MAX=400.0)), MissionPlan)
