@@ -8,7 +8,6 @@ Figure 6: Euler angles eta against the desired eta_d, and |eta~|^2.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import matplotlib
@@ -16,7 +15,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from groundstation.telemetry import atomic_write_bytes  # noqa: E402
+from groundstation.telemetry import (  # noqa: E402
+    atomic_write_bytes,
+    attitude_error_sq,
+    position_error_sq,
+)
 
 
 def _save(fig, path: Path) -> None:
@@ -68,44 +71,34 @@ def figure4(c: dict[str, list[float]], path: Path) -> None:
     _save(fig, path)
 
 
-def figure5(c: dict[str, list[float]], path: Path) -> None:
+def _tracking(c: dict[str, list[float]], axes: tuple[tuple[str, str, str], ...],
+              err2: list[float], err_label: str, title: str, path: Path) -> None:
+    """Three signals against their desired values, then the squared error (Figures 5, 6).
+    ``axes``: (column, TeX symbol, unit) per row; the desired column is column + "_d"."""
     t = c["t"]
     fig, ax = plt.subplots(4, 1, figsize=(7, 8.5), sharex=True)
-    for i, (a, lab) in enumerate((("x", "x"), ("y", "y"), ("z", "z"))):
-        ax[i].plot(t, c[a], label=f"${lab}$")
-        ax[i].plot(t, c[a + "_d"], "--", label=f"${lab}_d$")
-        ax[i].set_ylabel(f"{lab} [m]")
+    for i, (col, sym, unit) in enumerate(axes):
+        ax[i].plot(t, c[col], label=f"${sym}$")
+        ax[i].plot(t, c[col + "_d"], "--", label=f"${sym}_d$")
+        ax[i].set_ylabel(f"${sym}$ [{unit}]")
         ax[i].legend(loc="upper right")
-    e2 = [(c["x"][i] - c["x_d"][i]) ** 2 + (c["y"][i] - c["y_d"][i]) ** 2
-          + (c["z"][i] - c["z_d"][i]) ** 2 for i in range(len(t))]
-    ax[3].plot(t, e2)
-    ax[3].set_ylabel(r"$|\tilde r|^2$ [m$^2$]")
+    ax[3].plot(t, err2)
+    ax[3].set_ylabel(err_label)
     ax[3].set_xlabel("t [s]")
-    fig.suptitle("Figure 5. Position and position error")
+    fig.suptitle(title)
     fig.tight_layout()
     _save(fig, path)
+
+
+def figure5(c: dict[str, list[float]], path: Path) -> None:
+    _tracking(c, (("x", "x", "m"), ("y", "y", "m"), ("z", "z", "m")), position_error_sq(c),
+              r"$|\tilde r|^2$ [m$^2$]", "Figure 5. Position and position error", path)
 
 
 def figure6(c: dict[str, list[float]], path: Path) -> None:
-    t = c["t"]
-    fig, ax = plt.subplots(4, 1, figsize=(7, 8.5), sharex=True)
-    for i, (a, lab) in enumerate((("phi", r"\phi"), ("theta", r"\theta"), ("psi", r"\psi"))):
-        ax[i].plot(t, c[a], label=f"${lab}$")
-        ax[i].plot(t, c[a + "_d"], "--", label=f"${lab}_d$")
-        ax[i].set_ylabel(f"${lab}$ [rad]")
-        ax[i].legend(loc="upper right")
-
-    def wrap(x: float) -> float:
-        return (x + math.pi) % (2 * math.pi) - math.pi
-
-    e2 = [(c["phi"][i] - c["phi_d"][i]) ** 2 + (c["theta"][i] - c["theta_d"][i]) ** 2
-          + wrap(c["psi"][i] - c["psi_d"][i]) ** 2 for i in range(len(t))]
-    ax[3].plot(t, e2)
-    ax[3].set_ylabel(r"$|\tilde\eta|^2$ [rad$^2$]")
-    ax[3].set_xlabel("t [s]")
-    fig.suptitle("Figure 6. Euler angles and attitude error")
-    fig.tight_layout()
-    _save(fig, path)
+    _tracking(c, (("phi", r"\phi", "rad"), ("theta", r"\theta", "rad"), ("psi", r"\psi", "rad")),
+              attitude_error_sq(c), r"$|\tilde\eta|^2$ [rad$^2$]",
+              "Figure 6. Euler angles and attitude error", path)
 
 
 def draw_all(c: dict[str, list[float]], true_mass: float | None, out: Path) -> list[Path]:

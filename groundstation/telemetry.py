@@ -22,7 +22,8 @@ from pathlib import Path
 from fcu.atomic import atomic_write_bytes
 from fcu.onboard_log import COLUMNS
 
-__all__ = ["COLUMNS", "atomic_write_bytes", "csv_bytes", "read_csv", "summary", "write_csv"]
+__all__ = ["COLUMNS", "atomic_write_bytes", "attitude_error_sq", "csv_bytes", "position_error_sq",
+           "read_csv", "summary", "write_csv"]
 
 IDX = {c: i for i, c in enumerate(COLUMNS)}
 
@@ -57,15 +58,29 @@ def read_csv(path: Path) -> dict[str, list[float]]:
     return dict(zip(COLUMNS, cols))
 
 
+def position_error_sq(cols: dict[str, list[float]]) -> list[float]:
+    """|r - r_d(rho)|^2 [m^2] of every row."""
+    x, y, z, xd, yd, zd = (cols[c] for c in ("x", "y", "z", "x_d", "y_d", "z_d"))
+    return [(x[i] - xd[i]) ** 2 + (y[i] - yd[i]) ** 2 + (z[i] - zd[i]) ** 2
+            for i in range(len(x))]
+
+
+def attitude_error_sq(cols: dict[str, list[float]]) -> list[float]:
+    """|eta - eta_d|^2 [rad^2] of every row, the yaw difference wrapped to [-pi, pi)."""
+    f, th, p, fd, thd, pd = (cols[c] for c in ("phi", "theta", "psi", "phi_d", "theta_d",
+                                               "psi_d"))
+    return [(f[i] - fd[i]) ** 2 + (th[i] - thd[i]) ** 2 + _wrap(p[i] - pd[i]) ** 2
+            for i in range(len(f))]
+
+
 def summary(cols: dict[str, list[float]], true_mass: float | None, transient: float) -> dict:
     """Headline numbers over t >= transient: final m_hat, position and attitude errors,
     |rho_dot - v_s|. Position error is |r - r_d(rho)|; attitude error |eta - eta_d|."""
     t = cols["t"]
     idx = [i for i, ti in enumerate(t) if ti >= transient] or [len(t) - 1]
-    r2 = [(cols["x"][i] - cols["x_d"][i]) ** 2 + (cols["y"][i] - cols["y_d"][i]) ** 2
-          + (cols["z"][i] - cols["z_d"][i]) ** 2 for i in idx]
-    e2 = [(cols["phi"][i] - cols["phi_d"][i]) ** 2 + (cols["theta"][i] - cols["theta_d"][i]) ** 2
-          + _wrap(cols["psi"][i] - cols["psi_d"][i]) ** 2 for i in idx]
+    r2_all, e2_all = position_error_sq(cols), attitude_error_sq(cols)
+    r2 = [r2_all[i] for i in idx]
+    e2 = [e2_all[i] for i in idx]
     sp = [abs(cols["rho_dot"][i] - cols["v_s"][i]) for i in idx]
     out = {
         "t_end": t[-1],

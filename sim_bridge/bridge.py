@@ -65,6 +65,7 @@ from typing import TextIO
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from fcu.argtypes import int_range
 from fcu.mavlink_link import Addr, UdpLink
 from fcu.wire import LOCKSTEP, actuator_from_message, odometry_from_state
 from sim_bridge.plant import PlantParams, State, rk4_step
@@ -581,18 +582,6 @@ def _delay_ms(text: str) -> float:
     return x
 
 
-def _int_range(lo: int, hi: int):
-    def parse(text: str) -> int:
-        try:
-            n = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-        if not lo <= n <= hi:
-            raise argparse.ArgumentTypeError(f"must be in {lo}..{hi}, got {n}")
-        return n
-    return parse
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="sim-bridge", description="The quadrotor plant (2.1) as a MAVLink 2 UDP "
                 "simulator for the firmware (lockstep by default).")
@@ -600,13 +589,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="built-in scenario name or TOML path (vehicle and initial state; "
                         "default: paper)")
     p.add_argument("--bind", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=_int_range(0, 65535), default=4560,
+    p.add_argument("--port", type=int_range("--port", 0, 65535), default=4560,
                    help="UDP port to bind (default 4560)")
     p.add_argument("--rate", type=_positive, default=None, metavar="HZ",
                    help="frame rate [Hz] (default: the scenario's run.rate)")
     p.add_argument("--realtime", action="store_true",
                    help="free-run on the wall clock instead of lockstep")
-    p.add_argument("--substeps", type=_int_range(1, 10000), default=1, metavar="N",
+    p.add_argument("--substeps", type=int_range("--substeps", 1, 10000), default=1, metavar="N",
                    help="RK4 sub-steps per frame (default 1)")
     p.add_argument("--mass", type=_positive, default=None, metavar="KG",
                    help="vehicle mass [kg] (overrides the scenario)")
@@ -616,8 +605,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="initial position [m] ENU (overrides the scenario)")
     p.add_argument("--resend-timeout", type=_positive, default=0.05, metavar="S",
                    help="lockstep: resend the frame after this many wall seconds (default 0.05)")
-    p.add_argument("--sysid", type=_int_range(1, 255), default=1, help="MAVLink system id")
-    p.add_argument("--compid", type=_int_range(1, 255), default=51,
+    p.add_argument("--sysid", type=int_range("--sysid", 1, 255), default=1,
+                   help="MAVLink system id")
+    p.add_argument("--compid", type=int_range("--compid", 1, 255), default=51,
                    help="MAVLink component id (default 51)")
     p.add_argument("--quiet", action="store_true", help="no notices on stderr (summary only)")
     f = p.add_argument_group("link faults (per datagram, both directions; see docs/faults.md)")
@@ -631,7 +621,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default 0)")
     f.add_argument("--delay", type=_delay_ms, default=0.0, metavar="MS",
                    help="fixed extra latency of every state frame sent [ms] (default 0)")
-    f.add_argument("--fault-seed", type=_int_range(0, 2**63 - 1), default=0, metavar="N",
+    f.add_argument("--fault-seed", type=int_range("--fault-seed", 0, 2**63 - 1), default=0,
+                   metavar="N",
                    help="seed of the fault pattern (default 0): same seed, same faults")
     return p
 
