@@ -6,6 +6,7 @@ and clean shutdown: on success, on Ctrl-C and when a process of the stack dies.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import signal
 import socket
@@ -19,6 +20,11 @@ import pytest
 from groundstation.telemetry import COLUMNS, read_csv
 from tests.conftest import ROOT, run_gcs
 from tests.stack import free_ports
+
+# sha256 of telemetry.csv of `gcs sitl paper --duration 6` (and `square`), recorded at commit
+# 48ea56a before the lockstep hot path was rewritten; any change to a result changes them.
+PAPER_6S_SHA256 = "b56aff8a5e790bdefd17db3887096602c1eef23b5ffdc3f42157167056cea327"
+SQUARE_6S_SHA256 = "e7a5c975b827c184703b49a96fd537dd3fbf85cadd924cac6028ca635a79be5e"
 
 
 def port_args(ports: list[int]) -> list[str]:
@@ -72,6 +78,8 @@ def test_sitl_lockstep_deterministic_and_matches_simulate(tmp_path):
         assert_ports_free(ports)
     a = (runs[0] / "telemetry.csv").read_bytes()
     assert a == (runs[1] / "telemetry.csv").read_bytes(), "lockstep runs differ"
+    # ... and identical to the run before any performance work (issue 6): speed changes nothing
+    assert hashlib.sha256(a).hexdigest() == PAPER_6S_SHA256, "lockstep results changed"
 
     sim = tmp_path / "sim"
     r = run_gcs("simulate", "paper", "--out", str(sim), "--duration", "6")
@@ -104,6 +112,18 @@ def test_sitl_lockstep_deterministic_and_matches_simulate(tmp_path):
         assert all((where / f"fig{i}.png").stat().st_size > 0 for i in (3, 4, 5, 6))
     r = run_gcs("plot", str(tmp_path / "missing.csv"))
     assert r.returncode == 2 and "no such file" in r.stderr
+
+
+def test_sitl_mission_results_unchanged(tmp_path):
+    """A waypoint mission (spline path, mission server) flown in lockstep: the same bytes as
+    before the performance work."""
+    ports = free_ports(3)
+    out = tmp_path / "sq"
+    r = run_gcs("sitl", "square", "--out", str(out), "--duration", "6", *port_args(ports),
+                timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    data = (out / "telemetry.csv").read_bytes()
+    assert hashlib.sha256(data).hexdigest() == SQUARE_6S_SHA256, "lockstep results changed"
 
 
 def _start_sitl(tmp_path, ports, duration="60"):
