@@ -46,7 +46,7 @@ from pathlib import Path
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu import streams, wire
-from fcu.argtypes import hostport
+from fcu.argtypes import cpu, hostport, pin_to_cpu
 from fcu.firmware import LATE_WINDOW_US, FirmwareCore
 from fcu.mavlink_link import Addr, UdpLink
 from fcu.mission import build_plan
@@ -378,43 +378,56 @@ class Firmware:
                     self.statustext(f"{mtype} dropped: {type(e).__name__}: {e}")
 
     def handle_plant(self, now: float) -> None:
-        remote = self.plant.remote
-        for msg, addr in self.plant.recv(now):
+        plant = self.plant
+        remote = plant.remote
+        for data, addr in plant.recv_datagrams():
             if addr != remote:  # only the bridge at --plant drives the firmware's clock
-                self.plant.stats.drop("stranger")
+                plant.stats.drop("stranger")
                 continue
-            if msg.get_type() != "ODOMETRY":
+            lean = wire.decode_odometry(plant, data)  # the hot path: one plain ODOMETRY
+            if lean is not None:
+                plant.heard(addr, now)
+                self._on_odometry(lean[0], lean[1], now)
                 continue
-            meas = wire.measurement_from_odometry(msg)
-            if meas is None:
-                self.plant.stats.drop("bad-odometry")
-                continue
-            if self.lockstep:
-                self.plant_seen = now
-                self.step(msg.time_usec, meas)
-                continue
-            # real time: keep the newest state; an older one is a late (reordered) datagram,
-            # unless time went back a long way (a restarted plant)
-            age = self._newest_usec - msg.time_usec
-            if 0 <= age <= LATE_WINDOW_US:
-                if age == 0:
-                    self.core.c.duplicates += 1
-                else:
-                    self.core.c.late += 1
-                continue
+            msgs = plant.decode_datagram(data)  # anything else: the full parser
+            if msgs:
+                plant.heard(addr, now, len(msgs))
+            for msg in msgs:
+                if msg.get_msgId() == wire.ODOMETRY_ID:
+                    self._on_odometry(msg.time_usec, wire.measurement_from_odometry(msg), now)
+
+    def _on_odometry(self, time_usec: int, meas, now: float) -> None:
+        if meas is None:
+            self.plant.stats.drop("bad-odometry")
+            return
+        if self.lockstep:
             self.plant_seen = now
-            self._newest_usec = msg.time_usec
-            self._newest = (msg.time_usec, meas)
-            if self.plant_failsafe:
-                self._plant_back()
+            self.step(time_usec, meas)
+            return
+        # real time: keep the newest state; an older one is a late (reordered) datagram,
+        # unless time went back a long way (a restarted plant)
+        age = self._newest_usec - time_usec
+        if 0 <= age <= LATE_WINDOW_US:
+            if age == 0:
+                self.core.c.duplicates += 1
+            else:
+                self.core.c.late += 1
+            return
+        self.plant_seen = now
+        self._newest_usec = time_usec
+        self._newest = (time_usec, meas)
+        if self.plant_failsafe:
+            self._plant_back()
 
     def step(self, time_usec: int, meas) -> None:
         """One control step at firmware time time_usec [us]; reply to the plant; stream."""
         core = self.core
         was_running = core.running
         u, tau = core.on_state(time_usec, meas)
-        self.plant.send(wire.actuator_message(time_usec if self.lockstep else self._fw_usec(),
-                                              u, tau, core.armed, core.running, self.lockstep))
+        plant = self.plant
+        plant.send_bytes(wire.encode_actuators(
+            plant, time_usec if self.lockstep else self._fw_usec(), u, tau, core.armed,
+            core.running, self.lockstep))
         if core.reached:
             self._mission_progress()
         if was_running and not core.running:
@@ -475,8 +488,8 @@ class Firmware:
     def _failsafe_tick(self) -> None:
         """Real time, plant link lost: send the failsafe output instead of a control step."""
         u, tau = self.core.failsafe_hold()
-        self.plant.send(wire.actuator_message(self._fw_usec(), u, tau, self.core.armed,
-                                              self.core.running, False))
+        self.plant.send_bytes(wire.encode_actuators(self.plant, self._fw_usec(), u, tau,
+                                                    self.core.armed, self.core.running, False))
         self._check_gcs()
         self.stream(self.fw_time)
 
@@ -658,6 +671,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="MAVLink 2 signing key file (64 hexadecimal characters): sign what the "
                     "ground-station links send, refuse unsigned parameter writes, commands and "
                     "mission uploads")
+    ap.add_argument("--cpu", type=cpu("--cpu"), default=None, metavar="N",
+                    help="run on CPU N only (gcs sitl pins a lockstep vehicle's firmware and "
+                         "plant to one CPU)")
     return ap
 
 
@@ -702,6 +718,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fcu: error: cannot open a port: {e}", file=sys.stderr)
         return 2
 
+    pin_to_cpu(args.cpu)
+
     def on_signal(signum, frame):
         fw.stop_requested = True
 
@@ -711,7 +729,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"fcu: sysid {args.sysid}, {args.mode} at {args.rate:g} Hz, plant "
           f"{args.plant[0]}:{args.plant[1]} (from {here[0]}:{here[1]}), gcs "
           f"{args.bind}:{args.gcs_port}, api {args.bind}:{args.api_port}"
-          + (", signing required" if key is not None else ""), file=sys.stderr,
+          + (", signing required" if key is not None else "")
+          + (f", on CPU {args.cpu}" if args.cpu is not None else ""), file=sys.stderr,
           flush=True)
     try:
         fw.run()

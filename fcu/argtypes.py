@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from collections.abc import Callable
 
 
@@ -55,3 +56,30 @@ def int_range(name: str, lo: int, hi: int) -> Callable[[str], int]:
         return v
 
     return parse
+
+
+def cpu(name: str) -> Callable[[str], int]:
+    """A CPU this process may run on (``os.sched_getaffinity``), for pinning with --cpu."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        allowed = sorted(os.sched_getaffinity(0))
+        if v not in allowed:
+            raise argparse.ArgumentTypeError(
+                f"{name} must be one of the CPUs this process may use {allowed}, got {v}")
+        return v
+
+    return parse
+
+
+def pin_to_cpu(index: int | None) -> None:
+    """Run this process on CPU ``index`` only (None: leave the affinity alone).
+
+    Lockstep pairs run on one CPU: the firmware and the plant never compute at the same time
+    (each waits for the other's datagram), and on this machine a wake-up on the same CPU is a
+    plain context switch, several times cheaper than waking an idle CPU (docs/performance.md).
+    """
+    if index is not None:
+        os.sched_setaffinity(0, {index})

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import errno
 import socket
+import struct
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -28,6 +29,25 @@ from pymavlink.dialects.v20 import common as mavlink
 from fcu import signing as sig
 
 Addr = tuple[str, int]
+
+# -- the MAVLink 2 frame, for the lean codec of the hot path (fcu.wire) ----------------------
+# header: magic 0xFD, payload length, incompat flags, compat flags, seq, sysid, compid, msgid
+# (24 bit, little endian); then the payload, then the CRC-16/MCRF4XX of everything after the
+# magic followed by the message's CRC_EXTRA byte. The 25 signature bytes of a signed frame
+# (incompat flag 0x01) are never produced nor accepted by the lean path.
+_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+_BYTE = [bytes((i,)) for i in range(256)]
+_MCRF4XX = getattr(mavlink, "mcrf4xx", None)  # fastcrc's, when pymavlink found fastcrc
+
+
+def frame_crc(body: bytes, crc_extra: int) -> int:
+    """CRC-16/MCRF4XX of ``body`` (header without magic, then payload) and CRC_EXTRA."""
+    if _MCRF4XX is not None:
+        return _MCRF4XX(_BYTE[crc_extra], _MCRF4XX(body, 0xFFFF))
+    crc = mavlink.x25crc(body)
+    crc.accumulate(_BYTE[crc_extra])
+    return crc.crc
 
 
 @dataclass
@@ -132,6 +152,37 @@ class UdpLink:
         self.mav.seq = (self.mav.seq + 1) % 256  # pymavlink advances it only in send()
         return data
 
+    def pack_payload(self, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
+        """Frame an already packed payload (the message's pymavlink ``unpacker`` layout) as an
+        unsigned MAVLink 2 frame with this end's identity and the next sequence number: the
+        same bytes as ``pack`` gives for that message (trailing zero bytes of the payload
+        dropped, as MAVLink 2 requires, keeping at least one). Not for a signing link."""
+        if self.signing:
+            raise ValueError("pack_payload frames unsigned messages only")
+        plen = len(payload.rstrip(b"\0")) or 1
+        mav = self.mav
+        seq = mav.seq
+        mav.seq = (seq + 1) % 256
+        body = _HEADER.pack(253, plen, 0, 0, seq, mav.srcSystem, mav.srcComponent,
+                            msg_id & 0xFFFF, msg_id >> 16) + payload[:plen]
+        return body + _CRC.pack(frame_crc(body[1:], crc_extra))
+
+    def lean_payload(self, data: bytes, msg_id: int, crc_extra: int, size: int) -> bytes | None:
+        """The payload (zero-padded to ``size`` bytes) if ``data`` is exactly one valid unsigned
+        MAVLink 2 frame of message ``msg_id``; None for anything else, which the caller hands
+        to :meth:`decode_datagram` (the full parser, which counts what it drops). Never on a
+        signing link (None)."""
+        n = len(data)
+        if n < 12 or data[0] != 253 or data[2] != 0 or self.signing:
+            return None
+        plen = data[1]
+        if n != plen + 12 or plen > size or (data[7] | data[8] << 8 | data[9] << 16) != msg_id:
+            return None
+        if frame_crc(data[1:n - 2], crc_extra) != (data[n - 2] | data[n - 1] << 8):
+            return None
+        payload = data[10:n - 2]
+        return payload if plen == size else payload + bytes(size - plen)
+
     def send_bytes(self, data: bytes, addr: Addr | None = None) -> bool:
         """Send one datagram to ``addr`` (or the fixed remote, or the last peer)."""
         dest = addr or self.remote or self.last_peer
@@ -208,26 +259,39 @@ class UdpLink:
             self._noticed.add(verdict)
             self.notices.append(self._NOTICES[verdict].format(m.get_type()))
 
-    def recv(self, now: float = 0.0,
-             max_datagrams: int = 256) -> list[tuple[mavlink.MAVLink_message, Addr]]:
-        """Read every waiting datagram (up to ``max_datagrams``) without blocking."""
-        out: list[tuple[mavlink.MAVLink_message, Addr]] = []
+    def recv_datagrams(self, max_datagrams: int = 256) -> list[tuple[bytes, Addr]]:
+        """Read every waiting datagram (up to ``max_datagrams``) without blocking, undecoded."""
+        out: list[tuple[bytes, Addr]] = []
+        recvfrom = self.sock.recvfrom
         for _ in range(max_datagrams):
             try:
-                data, addr = self.sock.recvfrom(65535)
+                out.append(recvfrom(65535))
             except (BlockingIOError, InterruptedError):
                 break
             except OSError:
                 # e.g. ECONNREFUSED reported for an earlier send; nothing to read
                 break
-            self.stats.rx_datagrams += 1
+        self.stats.rx_datagrams += len(out)
+        return out
+
+    def heard(self, addr: Addr, now: float, messages: int = 1) -> None:
+        """Book ``messages`` valid messages from ``addr`` at ``now``: peers, last peer, counts
+        (what :meth:`recv` does for every datagram that decoded; the lean path calls it)."""
+        if addr not in self.peers:
+            self.new_peers.append(addr)
+        self.peers[addr] = now
+        self.last_peer = addr
+        self.stats.rx_messages += messages
+
+    def recv(self, now: float = 0.0,
+             max_datagrams: int = 256) -> list[tuple[mavlink.MAVLink_message, Addr]]:
+        """Read and decode every waiting datagram (up to ``max_datagrams``) without
+        blocking."""
+        out: list[tuple[mavlink.MAVLink_message, Addr]] = []
+        for data, addr in self.recv_datagrams(max_datagrams):
             msgs = self.decode_datagram(data)
             if msgs:
-                if addr not in self.peers:
-                    self.new_peers.append(addr)
-                self.peers[addr] = now
-                self.last_peer = addr
+                self.heard(addr, now, len(msgs))
             for m in msgs:
-                self.stats.rx_messages += 1
                 out.append((m, addr))
         return out

@@ -25,6 +25,15 @@ firmware reports armed and auto; otherwise the vehicle is held where it is (a te
 so t = 0 of a maneuver starts from the scenario's initial state.
 
 Every frame conversion goes through fcu.frames; inside, everything is ENU/FLU.
+
+Two codecs, one contract. The pymavlink message builders and readers (``odometry_from_state``,
+``measurement_from_odometry``, ``actuator_message``, ``actuator_from_message``) serve every
+path; the lean codec (``encode_odometry``/``decode_odometry``, ``encode_actuators``/
+``decode_actuators``) is the lockstep hot path: struct packing of the same payload layout
+(pymavlink's own ``unpacker``), framing and CRC in fcu.mavlink_link, no message objects. It
+produces the same bytes and the same decoded values as pymavlink (tests/test_wire.py holds
+this over random states); a datagram it does not recognise (signed, several frames, another
+message, garbage) goes to the full parser, which counts what it drops.
 """
 
 from __future__ import annotations
@@ -35,12 +44,29 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fcu import frames
 from fcu.control import Measurement
+from fcu.mavlink_link import UdpLink
 
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # 128
 AUTO = mavlink.MAV_MODE_FLAG_AUTO_ENABLED  # 4
 LOCKSTEP = 1  # HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 
 _ZERO21 = [float("nan")] + [0.0] * 20  # covariance unknown: first element NaN per the spec
+
+_ODO = mavlink.MAVLink_odometry_message
+ODOMETRY_ID: int = _ODO.id
+_ODO_CRC: int = _ODO.crc_extra
+_ODO_PACK = _ODO.unpacker  # (time_usec, x, y, z, q[4], vx, vy, vz, p, q, r, cov[21], cov[21],
+_ODO_SIZE: int = _ODO_PACK.size  # frame_id, child_frame_id, reset_counter, estimator, quality)
+_ACT = mavlink.MAVLink_hil_actuator_controls_message
+ACTUATORS_ID: int = _ACT.id
+_ACT_CRC: int = _ACT.crc_extra
+_ACT_PACK = _ACT.unpacker  # (time_usec, flags, controls[16], mode)
+_ACT_SIZE: int = _ACT_PACK.size
+_ZERO12 = (0.0,) * 12
+_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
+_NAIVE = mavlink.MAV_ESTIMATOR_TYPE_NAIVE
+
+Command = tuple[float, tuple[float, float, float], bool, bool]  # u [N], tau FLU, armed, auto
 
 
 def odometry_from_state(time_usec: int, s: tuple[float, ...], reset_counter: int = 0
@@ -59,20 +85,57 @@ def odometry_from_state(time_usec: int, s: tuple[float, ...], reset_counter: int
 def measurement_from_odometry(m: mavlink.MAVLink_odometry_message) -> Measurement | None:
     """Decode ODOMETRY into the controller's ENU/FLU measurement; None if unusable
     (wrong frames, non-finite values, a zero quaternion)."""
-    if m.frame_id != mavlink.MAV_FRAME_LOCAL_NED or m.child_frame_id != mavlink.MAV_FRAME_LOCAL_NED:
+    return _measurement(m.frame_id, m.child_frame_id, m.x, m.y, m.z, m.q, m.vx, m.vy, m.vz,
+                        m.rollspeed, m.pitchspeed, m.yawspeed)
+
+
+def _measurement(frame_id: int, child_frame_id: int, x: float, y: float, z: float,
+                 q: tuple[float, ...] | list[float], vx: float, vy: float, vz: float,
+                 p: float, qq: float, r: float) -> Measurement | None:
+    if frame_id != _LOCAL_NED or child_frame_id != _LOCAL_NED:
         return None
-    vals = (m.x, m.y, m.z, m.vx, m.vy, m.vz, m.rollspeed, m.pitchspeed, m.yawspeed, *m.q)
-    if not all(math.isfinite(v) for v in vals):
+    isfinite = math.isfinite
+    if not (isfinite(x) and isfinite(y) and isfinite(z) and isfinite(vx) and isfinite(vy)
+            and isfinite(vz) and isfinite(p) and isfinite(qq) and isfinite(r)
+            and isfinite(q[0]) and isfinite(q[1]) and isfinite(q[2]) and isfinite(q[3])):
         return None
-    if sum(c * c for c in m.q) < 1e-6:
+    if sum(c * c for c in q) < 1e-6:
         return None
-    q = frames.quat_ned_frd_to_enu_flu(m.q)
     return Measurement(
-        r=frames.ned_to_enu((m.x, m.y, m.z)),
-        v=frames.ned_to_enu((m.vx, m.vy, m.vz)),
-        eta=frames.euler_from_quat(q),
-        omega=frames.frd_to_flu((m.rollspeed, m.pitchspeed, m.yawspeed)),
+        r=frames.ned_to_enu((x, y, z)),
+        v=frames.ned_to_enu((vx, vy, vz)),
+        eta=frames.euler_from_quat(frames.quat_ned_frd_to_enu_flu(q)),
+        omega=frames.frd_to_flu((p, qq, r)),
     )
+
+
+# -- the lean codec (the lockstep hot path) --------------------------------------------------
+def encode_odometry(link: UdpLink, time_usec: int, s: tuple[float, ...],
+                    reset_counter: int = 0) -> bytes:
+    """The frame ``link.pack(odometry_from_state(time_usec, s, reset_counter))`` gives, without
+    building the message (state: ENU/FLU 12-tuple; on the wire NED/FRD)."""
+    if link.signing:
+        return link.pack(odometry_from_state(time_usec, s, reset_counter))
+    x, y, z = frames.enu_to_ned(s[0:3])
+    vx, vy, vz = frames.enu_to_ned(s[3:6])
+    qw, qx, qy, qz = frames.quat_enu_flu_to_ned_frd(frames.quat_from_euler(s[6], s[7], s[8]))
+    p, qq, r = frames.flu_to_frd(s[9:12])
+    payload = _ODO_PACK.pack(time_usec, x, y, z, qw, qx, qy, qz, vx, vy, vz, p, qq, r,
+                             *_ZERO21, *_ZERO21, _LOCAL_NED, _LOCAL_NED, reset_counter & 0xFF,
+                             _NAIVE, 100)
+    return link.pack_payload(ODOMETRY_ID, _ODO_CRC, payload)
+
+
+def decode_odometry(link: UdpLink, data: bytes) -> tuple[int, Measurement | None] | None:
+    """(time_usec [us], measurement or None if unusable) when ``data`` is one plain ODOMETRY
+    frame; None when it is anything else (hand it to ``link.decode_datagram``). The same
+    values as ``measurement_from_odometry`` of pymavlink's decode."""
+    payload = link.lean_payload(data, ODOMETRY_ID, _ODO_CRC, _ODO_SIZE)
+    if payload is None:
+        return None
+    f = _ODO_PACK.unpack(payload)
+    return f[0], _measurement(f[56], f[57], f[1], f[2], f[3], f[4:8], f[8], f[9], f[10],
+                              f[11], f[12], f[13])
 
 
 def actuator_message(time_usec: int, u: float, tau: tuple[float, float, float], armed: bool,
@@ -85,11 +148,38 @@ def actuator_message(time_usec: int, u: float, tau: tuple[float, float, float], 
                                                          LOCKSTEP if lockstep else 0)
 
 
-def actuator_from_message(m: mavlink.MAVLink_hil_actuator_controls_message
-                          ) -> tuple[float, tuple[float, float, float], bool, bool] | None:
+def actuator_from_message(m: mavlink.MAVLink_hil_actuator_controls_message) -> Command | None:
     """Decode HIL_ACTUATOR_CONTROLS into (u [N], tau FLU [N m], armed, auto); None if unusable."""
     c = m.controls
-    if not all(math.isfinite(v) for v in c[:4]):
+    return _command(c[0], c[1], c[2], c[3], m.mode)
+
+
+def _command(u: float, t1: float, t2: float, t3: float, mode: int) -> Command | None:
+    isfinite = math.isfinite
+    if not (isfinite(u) and isfinite(t1) and isfinite(t2) and isfinite(t3)):
         return None
-    tau = frames.frd_to_flu((c[1], c[2], c[3]))
-    return max(0.0, c[0]), tau, bool(m.mode & ARMED), bool(m.mode & AUTO)
+    return max(0.0, u), frames.frd_to_flu((t1, t2, t3)), bool(mode & ARMED), bool(mode & AUTO)
+
+
+def encode_actuators(link: UdpLink, time_usec: int, u: float, tau: tuple[float, float, float],
+                     armed: bool, auto: bool, lockstep: bool) -> bytes:
+    """The frame ``link.pack(actuator_message(...))`` gives, without building the message."""
+    if link.signing:
+        return link.pack(actuator_message(time_usec, u, tau, armed, auto, lockstep))
+    t1, t2, t3 = frames.flu_to_frd(tau)
+    mode = (ARMED if armed else 0) | (AUTO if auto else 0)
+    payload = _ACT_PACK.pack(time_usec, LOCKSTEP if lockstep else 0, u, t1, t2, t3, *_ZERO12,
+                             mode)
+    return link.pack_payload(ACTUATORS_ID, _ACT_CRC, payload)
+
+
+def decode_actuators(link: UdpLink, data: bytes
+                     ) -> tuple[int, int, Command | None] | None:
+    """(time_usec [us], flags, command or None if unusable) when ``data`` is one plain
+    HIL_ACTUATOR_CONTROLS frame; None when it is anything else (hand it to
+    ``link.decode_datagram``). The same values as ``actuator_from_message``."""
+    payload = link.lean_payload(data, ACTUATORS_ID, _ACT_CRC, _ACT_SIZE)
+    if payload is None:
+        return None
+    f = _ACT_PACK.unpack(payload)
+    return f[0], f[1], _command(f[2], f[3], f[4], f[5], f[18])

@@ -197,12 +197,13 @@ def sitl_flight(duration: float) -> tuple[float, float]:
     """Fly ``gcs sitl paper`` in lockstep at the default rate for ``duration`` simulated s on
     free ports; return (control steps per second, real-time factor) of the flight phase."""
     from groundstation.scenario import load_scenario
-    from groundstation.sitl import Ports, fly
+    from groundstation.sitl import Ports, fly, lockstep_cpu
 
     sc = load_scenario("paper")
     plant, gcs, api = free_ports(3)
     with tempfile.TemporaryDirectory(prefix="gcs-bench-") as d:
-        res = fly(sc, "paper", Path(d), duration, sc.rate, False, Ports(plant, gcs, api))
+        res = fly(sc, "paper", Path(d), duration, sc.rate, False, Ports(plant, gcs, api),
+                  cpu=lockstep_cpu(0))  # as gcs sitl flies it
     dt_us = int(round(1e6 / sc.rate))
     steps = duration * 1e6 / dt_us  # frames of simulated time flown
     return steps / res["wall"], duration / res["wall"]

@@ -73,7 +73,7 @@ def cmd_sitl(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     from groundstation.outputs import print_summary, write_outputs
-    from groundstation.sitl import MAX_VEHICLES, Cancelled, Ports, fly
+    from groundstation.sitl import MAX_VEHICLES, Cancelled, Ports, fly, lockstep_cpu
 
     sc = load_scenario(args.scenario)  # validates everything before anything starts
     duration = args.duration if args.duration is not None else sc.duration
@@ -113,7 +113,9 @@ def cmd_sitl(args: argparse.Namespace) -> int:
                                      ports, progress=lambda t, T: bar.update(task,
                                                                              completed=t / T),
                                      sysid=sysid, cancel=cancel,
-                                     signing_key_file=args.signing_key)
+                                     signing_key_file=args.signing_key,
+                                     cpu=None if args.realtime or args.no_pin
+                                     else lockstep_cpu(sysid - 1))
             except Cancelled:
                 errors[sysid] = "cancelled"
             except Exception as e:  # noqa: BLE001 - reported per vehicle below
@@ -254,6 +256,9 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--realtime", action="store_true", help="real-time clocks, not lockstep")
     st.add_argument("--transient", type=_nonnegative("--transient"),
                     help="seconds excluded from the error summary (default min(50, duration/4))")
+    st.add_argument("--no-pin", action="store_true",
+                    help="lockstep: do not pin each vehicle's fcu and sim-bridge to one CPU "
+                         "(pinned by default: vehicle i on CPU i mod the CPU count)")
     st.add_argument("--vehicles", type=int, default=1, help="fly N firmware-plant pairs at "
                     "once: system ids 1..N, every port + (sysid - 1); outputs in DIR/vehicleN")
     st.add_argument("--plant-port", type=int, default=4560, help="sim-bridge UDP port")

@@ -97,6 +97,15 @@ def _spawn(name: str, argv: list[str], log: Path) -> Child:
     return Child(name, proc, log)
 
 
+def lockstep_cpu(instance: int) -> int:
+    """The CPU for a lockstep vehicle's firmware and plant: vehicle ``instance`` (0-based) on
+    the allowed CPUs in turn. The pair never computes at the same time, and a wake-up on the
+    same CPU is a plain context switch, several times cheaper here than waking another
+    (docs/performance.md)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    return cpus[instance % len(cpus)]
+
+
 def wait_for_vehicle(client: VehicleClient, alive, timeout: float = 15.0) -> None:
     """Wait for the firmware's heartbeat, calling ``alive()`` (which raises when a process of
     the stack died) between tries. Raises ClientError after ``timeout`` seconds."""
@@ -134,10 +143,11 @@ def stop_children(children: list[Child], grace: float = 5.0) -> None:
 
 def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realtime: bool,
         ports: Ports, progress=None, sysid: int = 1, cancel: threading.Event | None = None,
-        signing_key_file: Path | None = None) -> dict:
+        signing_key_file: Path | None = None, cpu: int | None = None) -> dict:
     """Fly the scenario through the SITL stack; returns the onboard rows and timing info.
     ``signing_key_file``: a MAVLink 2 signing key file for the firmware and this ground station
-    (ValueError naming it, before anything starts, if it is not a valid key file).
+    (ValueError naming it, before anything starts, if it is not a valid key file). ``cpu``:
+    run the firmware and the plant on this CPU (``--cpu``; None: wherever the OS puts them).
 
     Raises ProcessDied, ClientError or RuntimeError on failure, always after cleaning up.
     """
@@ -152,11 +162,14 @@ def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realti
                        f"{rate:g}", "--quiet"] + (["--realtime"] if realtime else [])
         if sysid != 1:
             bridge_args += ["--sysid", str(sysid)]
+        pin = [] if cpu is None else ["--cpu", str(cpu)]
+        bridge_args += pin
         children.append(_spawn("sim-bridge", bridge_args, out / "sim-bridge.log"))
         fcu_args = ["-m", "fcu.app", "--mode", "realtime" if realtime else "lockstep", "--rate",
                     f"{rate:g}", "--plant", f"127.0.0.1:{ports.plant}", "--gcs-port",
                     str(ports.gcs), "--api-port", str(ports.api), "--sysid", str(sysid),
-                    "--params", str(work / "params.params"), "--log-dir", str(work / "logs")]
+                    "--params", str(work / "params.params"), "--log-dir", str(work / "logs"),
+                    *pin]
         if signing_key_file is not None:
             fcu_args += ["--signing-key", str(Path(signing_key_file).resolve())]
         children.append(_spawn("fcu", fcu_args, out / "fcu.log"))

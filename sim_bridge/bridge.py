@@ -65,9 +65,16 @@ from typing import TextIO
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fcu.argtypes import int_range
+from fcu.argtypes import cpu, int_range, pin_to_cpu
 from fcu.mavlink_link import Addr, UdpLink
-from fcu.wire import LOCKSTEP, actuator_from_message, odometry_from_state
+from fcu.wire import (
+    ACTUATORS_ID,
+    LOCKSTEP,
+    Command,
+    actuator_from_message,
+    decode_actuators,
+    encode_odometry,
+)
 from sim_bridge.plant import PlantParams, State, rk4_step
 
 LOCKSTEP_MODE = "lockstep"
@@ -80,11 +87,9 @@ MAX_WAIT_SLICE = 0.1  # [s wall] longest single select(), so a stop request is s
 RESYNC_LAG = 0.25  # [s wall] real-time lag beyond which the clock is re-anchored
 
 _ID_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
-_ID_ACTUATORS = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 _ZERO_TAU = (0.0, 0.0, 0.0)
 
 # (u [N], tau FLU [N m], armed, auto): what a bad or missing command means
-Command = tuple[float, tuple[float, float, float], bool, bool]
 IDLE: Command = (0.0, _ZERO_TAU, False, False)
 
 
@@ -293,8 +298,8 @@ class Bridge:
     # -- sending ---------------------------------------------------------------------------
     def _send_frame(self, now: float) -> None:
         """Pack and send ODOMETRY for the current frame (remembered for resends)."""
-        msg = odometry_from_state(self.k * self.dt_us, self.state, self.reset_counter)
-        self._frame = self.link.pack(msg)
+        self._frame = encode_odometry(self.link, self.k * self.dt_us, self.state,
+                                      self.reset_counter)
         self._frame_k = self.k
         self._reply = None
         self._xmit(self._frame, now)
@@ -338,37 +343,50 @@ class Bridge:
     # -- receiving -------------------------------------------------------------------------
     def _pump(self, now: float) -> None:
         """Read and handle every waiting datagram (never blocks)."""
-        for msg, addr in self.link.recv(now):
-            mid = msg.get_msgId()  # (not .id: unknown-id messages report 0 there)
-            if mid == _ID_ACTUATORS:
-                if addr != self.firmware:
-                    self.stats.ignored += 1
-                    continue
-                if self._inject is None:
-                    self._on_actuators(msg, now)
+        link = self.link
+        for data, addr in link.recv_datagrams():
+            lean = decode_actuators(link, data)  # the hot path: one plain actuator reply
+            if lean is not None:
+                link.heard(addr, now)
+                self._on_reply(lean, addr, now)
+                continue
+            msgs = link.decode_datagram(data)  # anything else: the full parser
+            if msgs:
+                link.heard(addr, now, len(msgs))
+            for msg in msgs:
+                mid = msg.get_msgId()  # (not .id: unknown-id messages report 0 there)
+                if mid == ACTUATORS_ID:
+                    self._on_reply((msg.time_usec, msg.flags, actuator_from_message(msg)),
+                                   addr, now)
+                elif mid == _ID_HEARTBEAT:
+                    if addr != self.firmware:
+                        self._new_firmware(addr, now)
                 else:
-                    for m in self._inject.route("rx", msg):
-                        self._on_actuators(m, now)
-            elif mid == _ID_HEARTBEAT:
-                if addr != self.firmware:
-                    self._new_firmware(addr, now)
-            else:
-                self.stats.ignored += 1
+                    self.stats.ignored += 1
 
-    def _on_actuators(self, msg: mavlink.MAVLink_hil_actuator_controls_message,
-                      now: float) -> None:
-        if bool(msg.flags & LOCKSTEP) == self.realtime:
+    def _on_reply(self, reply: tuple[int, int, Command | None], addr: Addr,
+                  now: float) -> None:
+        """An actuator reply (time_usec, flags, command or None if unusable) from ``addr``."""
+        if addr != self.firmware:
+            self.stats.ignored += 1
+        elif self._inject is None:
+            self._on_actuators(reply, now)
+        else:
+            for r in self._inject.route("rx", reply):
+                self._on_actuators(r, now)
+
+    def _on_actuators(self, reply: tuple[int, int, Command | None], now: float) -> None:
+        time_usec, flags, cmd = reply
+        if bool(flags & LOCKSTEP) == self.realtime:
             self.stats.mismatches += 1
         if self.realtime:
-            cmd = actuator_from_message(msg)
             if cmd is None:
                 self.stats.bad += 1
                 cmd = IDLE
             self.command = cmd
             self._heard_at = now
         elif self._reply is None and self._frame_k == self.k \
-                and msg.time_usec == self.k * self.dt_us:
-            cmd = actuator_from_message(msg)
+                and time_usec == self.k * self.dt_us:
             if cmd is None:
                 self.stats.bad += 1
                 cmd = IDLE
@@ -610,6 +628,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--compid", type=int_range("--compid", 1, 255), default=51,
                    help="MAVLink component id (default 51)")
     p.add_argument("--quiet", action="store_true", help="no notices on stderr (summary only)")
+    p.add_argument("--cpu", type=cpu("--cpu"), default=None, metavar="N",
+                   help="run on CPU N only (gcs sitl pins a lockstep vehicle's firmware and "
+                        "plant to one CPU)")
     f = p.add_argument_group("link faults (per datagram, both directions; see docs/faults.md)")
     f.add_argument("--loss", type=_probability, default=0.0, metavar="P",
                    help="probability that a state frame sent or an actuator reply received is "
@@ -658,6 +679,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sim-bridge: argument --bind/--port: cannot bind {a.bind}:{a.port}: {reason}",
               file=err)
         return 2
+    pin_to_cpu(a.cpu)
     faults = FaultSpec(a.loss, a.dup, a.reorder, a.delay / 1000.0, a.fault_seed)
     bridge = Bridge(plant, initial, rate, REALTIME_MODE if a.realtime else LOCKSTEP_MODE, link,
                     substeps=a.substeps, resend_timeout=a.resend_timeout, quiet=a.quiet, log=err,

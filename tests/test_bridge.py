@@ -354,6 +354,8 @@ def test_bad_command_line_exits_2_with_one_line(tmp_path: Path) -> None:
         (["--pos", "0", "0", "inf"], "--pos"),
         (["--substeps", "0"], "--substeps"),
         (["--resend-timeout", "-0.1"], "--resend-timeout"),
+        (["--cpu", "4096"], "--cpu"),
+        (["--cpu", "one"], "--cpu"),
         (["no_such_scenario"], "no_such_scenario"),
         ([str(bad)], "vehicle.m"),
     ]

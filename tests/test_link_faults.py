@@ -291,7 +291,14 @@ def gcs_silence_flight(tmp: Path, action: str) -> tuple[list[str], list[tuple[fl
         with fw.client() as c:
             assert c.set_message_interval(DFA, 200000) == 0
             assert c.arm() == 0 and c.start() == 0
-            time.sleep(1.5)  # silence (nothing sent, nothing read)
+            # silence (nothing sent; the streamed rows are only read) until 6 s of simulated
+            # time have passed, however fast or slow the machine runs the lockstep
+            end, t_silent = time.monotonic() + 60.0, 0.0
+            while t_silent < 6.0 and time.monotonic() < end:
+                for m in c.recv(0.05):
+                    if m.get_type() == "DEBUG_FLOAT_ARRAY":
+                        t_silent = max(t_silent, m.data[0])
+            assert t_silent >= 6.0, t_silent
 
             def talk(seconds: float) -> float:
                 end, t = time.monotonic() + seconds, 0.0

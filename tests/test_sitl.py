@@ -74,6 +74,7 @@ def test_sitl_lockstep_deterministic_and_matches_simulate(tmp_path):
                   "summary.json", "flight.tlog"):
             assert (out / f).stat().st_size > 0, f
         runs.append(out)
+        assert "on CPU" in (out / "fcu.log").read_text()  # the lockstep pair is pinned
         assert stack_pids(ports) == []
         assert_ports_free(ports)
     a = (runs[0] / "telemetry.csv").read_bytes()
