@@ -39,6 +39,7 @@ message, garbage) goes to the full parser, which counts what it drops.
 from __future__ import annotations
 
 import math
+import struct
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -63,6 +64,12 @@ _ACT_CRC: int = _ACT.crc_extra
 _ACT_PACK = _ACT.unpacker  # (time_usec, flags, controls[16], mode)
 _ACT_SIZE: int = _ACT_PACK.size
 _ZERO12 = (0.0,) * 12
+# ODOMETRY as the lean path packs and reads it: the 14 leading fields (time_usec, x, y, z,
+# q[4], vx, vy, vz, rollspeed, pitchspeed, yawspeed), then the 42 covariance floats and the
+# five byte fields; offsets from the full layout, so a pymavlink upgrade that moved a field
+# would fail tests/test_wire.py rather than mis-read the wire.
+_ODO_HEAD = struct.Struct("<Q13f")
+_ODO_FRAME_AT = _ODO_HEAD.size + 42 * 4  # frame_id, then child_frame_id
 _LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
 _NAIVE = mavlink.MAV_ESTIMATOR_TYPE_NAIVE
 
@@ -120,10 +127,23 @@ def encode_odometry(link: UdpLink, time_usec: int, s: tuple[float, ...],
     vx, vy, vz = frames.enu_to_ned(s[3:6])
     qw, qx, qy, qz = frames.quat_enu_flu_to_ned_frd(frames.quat_from_euler(s[6], s[7], s[8]))
     p, qq, r = frames.flu_to_frd(s[9:12])
-    payload = _ODO_PACK.pack(time_usec, x, y, z, qw, qx, qy, qz, vx, vy, vz, p, qq, r,
-                             *_ZERO21, *_ZERO21, _LOCAL_NED, _LOCAL_NED, reset_counter & 0xFF,
-                             _NAIVE, 100)
+    payload = _ODO_HEAD.pack(time_usec, x, y, z, qw, qx, qy, qz, vx, vy, vz, p, qq, r) \
+        + _odometry_tail(reset_counter & 0xFF)
     return link.pack_payload(ODOMETRY_ID, _ODO_CRC, payload)
+
+
+_TAILS: dict[int, bytes] = {}
+
+
+def _odometry_tail(reset_counter: int) -> bytes:
+    """The constant part of an ODOMETRY payload after the 14 leading fields (covariances
+    unknown, frames LOCAL_NED, the estimator, quality 100), for one reset counter."""
+    tail = _TAILS.get(reset_counter)
+    if tail is None:
+        tail = _ODO_PACK.pack(0, *(0.0,) * 13, *_ZERO21, *_ZERO21, _LOCAL_NED, _LOCAL_NED,
+                              reset_counter, _NAIVE, 100)[_ODO_HEAD.size:]
+        _TAILS[reset_counter] = tail
+    return tail
 
 
 def decode_odometry(link: UdpLink, data: bytes) -> tuple[int, Measurement | None] | None:
@@ -133,9 +153,9 @@ def decode_odometry(link: UdpLink, data: bytes) -> tuple[int, Measurement | None
     payload = link.lean_payload(data, ODOMETRY_ID, _ODO_CRC, _ODO_SIZE)
     if payload is None:
         return None
-    f = _ODO_PACK.unpack(payload)
-    return f[0], _measurement(f[56], f[57], f[1], f[2], f[3], f[4:8], f[8], f[9], f[10],
-                              f[11], f[12], f[13])
+    f = _ODO_HEAD.unpack_from(payload)
+    return f[0], _measurement(payload[_ODO_FRAME_AT], payload[_ODO_FRAME_AT + 1], f[1], f[2],
+                              f[3], f[4:8], f[8], f[9], f[10], f[11], f[12], f[13])
 
 
 def actuator_message(time_usec: int, u: float, tau: tuple[float, float, float], armed: bool,

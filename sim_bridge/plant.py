@@ -33,7 +33,8 @@ def make_state(r=(0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0), eta=(0.0, 0.0, 0.0),
     return (*map(float, r), *map(float, v), *map(float, eta), *map(float, omega))
 
 
-def derivatives(s: State, u: float, tau: tuple[float, float, float], P: PlantParams) -> State:
+def derivatives(s: State | list[float], u: float, tau: tuple[float, float, float],
+                P: PlantParams) -> State:
     """Right-hand side of (2.1)."""
     _, _, _, vx, vy, vz, phi, theta, psi, p, q, r = s
     cf, sf = math.cos(phi), math.sin(phi)
@@ -59,13 +60,20 @@ def derivatives(s: State, u: float, tau: tuple[float, float, float], P: PlantPar
 
 def rk4_step(s: State, u: float, tau: tuple[float, float, float], P: PlantParams, dt: float,
              substeps: int = 1) -> State:
-    """Advance the state by dt [s] with (u, tau) held, using ``substeps`` classical RK4 steps."""
+    """Advance the state by dt [s] with (u, tau) held, using ``substeps`` classical RK4 steps.
+
+    The textbook stages ``x + (0.5 h) k`` and ``x + (h / 6)(k1 + 2 k2 + 2 k3 + k4)``, with the
+    same floating-point operations in the same order (bit-identical to the plain form,
+    tests/test_plant.py); list comprehensions only because they are faster than generators.
+    """
     h = dt / substeps
+    hh = 0.5 * h
+    h6 = h / 6.0
     for _ in range(substeps):
         k1 = derivatives(s, u, tau, P)
-        k2 = derivatives(tuple(x + 0.5 * h * d for x, d in zip(s, k1)), u, tau, P)
-        k3 = derivatives(tuple(x + 0.5 * h * d for x, d in zip(s, k2)), u, tau, P)
-        k4 = derivatives(tuple(x + h * d for x, d in zip(s, k3)), u, tau, P)
-        s = tuple(x + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d)
-                  for x, a, b, c, d in zip(s, k1, k2, k3, k4))
+        k2 = derivatives([x + hh * d for x, d in zip(s, k1)], u, tau, P)
+        k3 = derivatives([x + hh * d for x, d in zip(s, k2)], u, tau, P)
+        k4 = derivatives([x + h * d for x, d in zip(s, k3)], u, tau, P)
+        s = tuple([x + h6 * (a + 2.0 * b + 2.0 * c + d)
+                   for x, a, b, c, d in zip(s, k1, k2, k3, k4)])
     return s

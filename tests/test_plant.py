@@ -154,3 +154,23 @@ def test_substeps_equivalence(phi, theta, psi, w, u, tau, dt, n):
     for _ in range(n):
         b = rk4_step(b, u, tau, P, dt / n)
     assert a == b
+
+
+def rk4_textbook(s, u, tau, P: PlantParams, h: float):
+    """One classical RK4 step written plainly: the reference the fast rk4_step must equal."""
+    k1 = derivatives(s, u, tau, P)
+    k2 = derivatives(tuple(x + 0.5 * h * d for x, d in zip(s, k1)), u, tau, P)
+    k3 = derivatives(tuple(x + 0.5 * h * d for x, d in zip(s, k2)), u, tau, P)
+    k4 = derivatives(tuple(x + h * d for x, d in zip(s, k3)), u, tau, P)
+    return tuple(x + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d)
+                 for x, a, b, c, d in zip(s, k1, k2, k3, k4))
+
+
+@SETTINGS
+@given(r=vec3, v=vec3, phi=angle, theta=pitch, psi=angle, w=vec3, u=st.floats(0.0, 100.0),
+       tau=vec3, P=params, dt=st.floats(1e-5, 0.05))
+def test_rk4_step_is_bit_identical_to_the_textbook_form(r, v, phi, theta, psi, w, u, tau, P,
+                                                        dt):
+    s = make_state(r, v, (phi, theta, psi), w)
+    got = rk4_step(s, u, tau, P, dt)
+    assert type(got) is tuple and got == rk4_textbook(s, u, tau, P, dt)

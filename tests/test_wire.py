@@ -59,6 +59,27 @@ def test_odometry_bytes_and_values_equal_pymavlink(t, s, reset, seq):
 
 
 @settings(max_examples=300, deadline=None)
+@given(f=st.lists(anyfloat, min_size=13, max_size=13), q=st.lists(anyfloat, min_size=4,
+       max_size=4), frame=st.sampled_from([1, 8, 12, 20]), child=st.sampled_from([1, 8, 12]),
+       reset=st.integers(0, 255), quality=st.integers(-1, 100))
+def test_any_odometry_pymavlink_packs_decodes_alike(f, q, frame, child, reset, quality):
+    """Whatever another simulator sends (other frames, NaN, a zero quaternion, any reset
+    counter and quality), the lean decoder reads what pymavlink reads, or declines."""
+    lean, ref = pair()
+    try:
+        msg = mavlink.MAVLink_odometry_message(
+            42, frame, child, f[0], f[1], f[2], q, f[3], f[4], f[5], f[6], f[7], f[8],
+            [f[9]] * 21, [f[10]] * 21, reset, 0, quality)
+        data = ref.pack(msg)
+        got = wire.decode_odometry(lean, data)
+        (back,) = lean.decode_datagram(data)
+        assert got is not None and got[0] == 42
+        assert got[1] == wire.measurement_from_odometry(back)  # (None when unusable)
+    finally:
+        close(lean, ref)
+
+
+@settings(max_examples=300, deadline=None)
 @given(t=usec, u=finite, tau=st.tuples(finite, finite, finite), armed=st.booleans(),
        auto=st.booleans(), lockstep=st.booleans())
 def test_actuator_bytes_and_values_equal_pymavlink(t, u, tau, armed, auto, lockstep):
