@@ -46,7 +46,7 @@ from pathlib import Path
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu import streams, wire
-from fcu.argtypes import hostport
+from fcu.argtypes import bounded, hostport
 from fcu.firmware import LATE_WINDOW_US, FirmwareCore
 from fcu.mavlink_link import Addr, UdpLink
 from fcu.mission import build_plan
@@ -632,6 +632,24 @@ class Firmware:
             link.close()
 
 
+def add_failsafe_options(ap: argparse.ArgumentParser) -> None:
+    """The link-failsafe options (``--plant-timeout --gcs-timeout --gcs-loss-action``), shared by
+    ``fcu`` and ``gcs sitl`` so both parse the same values the same way."""
+    ap.add_argument("--plant-timeout", type=bounded("--plant-timeout", 0.0, 3600.0, lo_open=True,
+                                                    unit="s"),
+                    default=PLANT_TIMEOUT_S, metavar="S",
+                    help="no state for S wall seconds = plant link lost (health; failsafe in "
+                         f"real time; default {PLANT_TIMEOUT_S:g})")
+    ap.add_argument("--gcs-timeout", type=bounded("--gcs-timeout", 0.0, 3600.0,
+                                                  unit="s"),
+                    default=0.0, metavar="S",
+                    help="no ground-station message for S seconds (simulated in lockstep) = "
+                         "link lost (default 0 = off)")
+    ap.add_argument("--gcs-loss-action", choices=GCS_LOSS_ACTIONS, default="hold",
+                    help="what a lost ground-station link does to a running maneuver "
+                         "(default hold)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="fcu", description="maneuver-sitl firmware")
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
@@ -645,15 +663,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--params", type=Path, default=None,
                     help="parameter file (persisted; default parameters_sys<ID>.params)")
     ap.add_argument("--log-dir", type=Path, default=None, help="onboard log directory")
-    ap.add_argument("--plant-timeout", type=float, default=PLANT_TIMEOUT_S, metavar="S",
-                    help="no state for S wall seconds = plant link lost (health; failsafe in "
-                         f"real time; default {PLANT_TIMEOUT_S:g})")
-    ap.add_argument("--gcs-timeout", type=float, default=0.0, metavar="S",
-                    help="no ground-station message for S seconds (simulated in lockstep) = "
-                         "link lost (default 0 = off)")
-    ap.add_argument("--gcs-loss-action", choices=GCS_LOSS_ACTIONS, default="hold",
-                    help="what a lost ground-station link does to a running maneuver "
-                         "(default hold)")
+    add_failsafe_options(ap)
     ap.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
                     help="MAVLink 2 signing key file (64 hexadecimal characters): sign what the "
                     "ground-station links send, refuse unsigned parameter writes, commands and "
@@ -672,11 +682,6 @@ def main(argv: list[str] | None = None) -> int:
         p = getattr(args, name)
         if not 0 <= p < 65536:
             errors.append(f"--{name.replace('_', '-')} must be a UDP port, got {p}")
-    if not (math.isfinite(args.plant_timeout) and 0.0 < args.plant_timeout <= 3600.0):
-        errors.append(f"--plant-timeout must be within (0, 3600] s, got {args.plant_timeout:g}")
-    if not (math.isfinite(args.gcs_timeout) and 0.0 <= args.gcs_timeout <= 3600.0):
-        errors.append(f"--gcs-timeout must be within [0, 3600] s (0 = off), got "
-                      f"{args.gcs_timeout:g}")
     if errors:
         print(f"fcu: error: {errors[0]}", file=sys.stderr)
         return 2

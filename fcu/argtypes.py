@@ -55,3 +55,31 @@ def int_range(name: str, lo: int, hi: int) -> Callable[[str], int]:
         return v
 
     return parse
+
+
+def bounded(name: str, lo: float, hi: float, lo_open: bool = False,
+            unit: str = "") -> Callable[[str], float]:
+    """A finite float within [lo, hi] ((lo, hi] with ``lo_open``); ``unit`` is for the message."""
+    def parse(text: str) -> float:
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not (math.isfinite(x) and lo <= x <= hi) or (lo_open and x == lo):
+            span = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]" + (f" {unit}" if unit else "")
+            raise argparse.ArgumentTypeError(f"{name} must be within {span}, got {text!r}")
+        return x
+
+    return parse
+
+
+def probability(name: str) -> Callable[[str], float]:
+    """A probability: a float within [0, 1]."""
+    def parse(text: str) -> float:
+        try:
+            return bounded(name, 0.0, 1.0)(text)
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(
+                f"{name} must be a probability within [0, 1], got {text!r}") from None
+
+    return parse

@@ -28,6 +28,14 @@ class UsageError(Exception):
     """A command-line value is unusable."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``gcs CMD: error: argument --X: ...`` and exit 2 (the
+    usage is for --help, not for every mistake)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -73,7 +81,7 @@ def cmd_sitl(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     from groundstation.outputs import print_summary, write_outputs
-    from groundstation.sitl import MAX_VEHICLES, Cancelled, Ports, fly
+    from groundstation.sitl import MAX_VEHICLES, Cancelled, Ports, StackOptions, fly
 
     sc = load_scenario(args.scenario)  # validates everything before anything starts
     duration = args.duration if args.duration is not None else sc.duration
@@ -92,6 +100,9 @@ def cmd_sitl(args: argparse.Namespace) -> int:
 
         signing_key_from(args.signing_key)
     base = Ports(args.plant_port, args.gcs_port, args.api_port)
+    options = StackOptions(args.loss, args.dup, args.reorder, args.delay, args.fault_seed,
+                           args.resend_timeout, args.plant_timeout, args.gcs_timeout,
+                           args.gcs_loss_action)
     vehicles = [(i + 1, base.instance(i), out if n == 1 else out / f"vehicle{i + 1}")
                 for i in range(n)]
     console = Console(stderr=True)
@@ -113,7 +124,7 @@ def cmd_sitl(args: argparse.Namespace) -> int:
                                      ports, progress=lambda t, T: bar.update(task,
                                                                              completed=t / T),
                                      sysid=sysid, cancel=cancel,
-                                     signing_key_file=args.signing_key)
+                                     signing_key_file=args.signing_key, options=options)
             except Cancelled:
                 errors[sysid] = "cancelled"
             except Exception as e:  # noqa: BLE001 - reported per vehicle below
@@ -159,6 +170,9 @@ def cmd_sitl(args: argparse.Namespace) -> int:
                       extra_files=", flight.tlog, fcu.log, sim-bridge.log")
         print(f"sitl: uploaded {res['changed']} parameters; real-time factor of the flight "
               f"{duration / res['wall']:.1f}x ({total:.1f} s in all)")
+        if options.faults:  # what the bridge injected and the firmware counted
+            print(f"sitl: {res['bridge_exit']}")
+            print(f"sitl: {res['fcu_exit']}")
         if bad:
             print(f"gcs: error: the flight diverged: non-finite values in {', '.join(bad)}",
                   file=sys.stderr)
@@ -232,7 +246,7 @@ def cmd_params(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="gcs", description="maneuver-sitl ground station")
+    ap = _Parser(prog="gcs", description="maneuver-sitl ground station")
     sub = ap.add_subparsers(dest="command", required=True)
 
     sp = sub.add_parser("simulate", help="fly a scenario in one process (no network)")
@@ -262,6 +276,15 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
                     help="MAVLink 2 signing key file: the firmware requires signed writes and "
                     "commands, this ground station signs with it")
+    from fcu.app import add_failsafe_options
+    from sim_bridge.bridge import add_fault_options
+
+    add_fault_options(st)  # passed to sim-bridge, parsed by the same value types
+    st.add_argument("--resend-timeout", type=_positive("--resend-timeout"), default=0.05,
+                    metavar="S", help="sim-bridge: lockstep resend after S wall seconds "
+                    "without a reply (default 0.05)")
+    fs = st.add_argument_group("firmware failsafes (passed to fcu; see docs/faults.md)")
+    add_failsafe_options(fs)
     st.set_defaults(func=cmd_sitl)
 
     pl = sub.add_parser("plot", help="redraw Figures 3-6 from a telemetry.csv or a .tlog")

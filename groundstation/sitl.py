@@ -9,6 +9,13 @@ firmware's maneuver clock passes the duration; disarm; stop both processes; then
 outputs as ``gcs simulate`` from the firmware's onboard log (every control step, exactly what
 the firmware computed), truncated at t = duration.
 
+Faults and failsafes (docs/faults.md): ``StackOptions`` carries the bridge's link-fault options
+(--loss, --dup, --reorder, --delay MS, --fault-seed, --resend-timeout) and the firmware's
+--plant-timeout, --gcs-timeout, --gcs-loss-action to the processes; only values that differ
+from the processes' defaults are passed, so a default flight starts exactly the same commands.
+After the flight the bridge's and the firmware's exit lines (what was injected, what was
+counted) are returned with the result.
+
 Signing: with ``signing_key_file`` the firmware is started with ``--signing-key FILE`` (it then
 refuses unsigned parameter writes, commands and mission uploads) and this ground station signs
 everything it sends with the same key.
@@ -59,6 +66,54 @@ class Ports:
     def instance(self, i: int) -> Ports:
         """PX4's instance scheme: instance i (system id i + 1) adds i to every port."""
         return Ports(self.plant + i, self.gcs + i, self.api + i)
+
+
+@dataclass(frozen=True)
+class StackOptions:
+    """Options passed through to the processes: link faults injected by the bridge
+    (probabilities per datagram, ``delay_ms`` [ms], ``fault_seed``), the bridge's lockstep
+    ``resend_timeout`` [s wall], and the firmware's failsafes (``plant_timeout`` [s wall],
+    ``gcs_timeout`` [s; simulated in lockstep, 0 = off], ``gcs_loss_action``). The defaults
+    are the processes' own; values are validated by the command line (fcu.argtypes)."""
+
+    loss: float = 0.0
+    dup: float = 0.0
+    reorder: float = 0.0
+    delay_ms: float = 0.0
+    fault_seed: int = 0
+    resend_timeout: float = 0.05
+    plant_timeout: float = 0.5
+    gcs_timeout: float = 0.0
+    gcs_loss_action: str = "hold"
+
+    @property
+    def faults(self) -> bool:
+        """True if the bridge injects any link fault."""
+        return bool(self.loss or self.dup or self.reorder or self.delay_ms)
+
+    def bridge_args(self) -> list[str]:
+        """sim-bridge options for the values that are not its defaults."""
+        d = StackOptions()
+        out: list[str] = []
+        for opt, name in (("--loss", "loss"), ("--dup", "dup"), ("--reorder", "reorder"),
+                          ("--delay", "delay_ms"), ("--resend-timeout", "resend_timeout")):
+            if getattr(self, name) != getattr(d, name):
+                out += [opt, repr(float(getattr(self, name)))]
+        if self.fault_seed != d.fault_seed:
+            out += ["--fault-seed", str(self.fault_seed)]
+        return out
+
+    def fcu_args(self) -> list[str]:
+        """fcu options for the values that are not its defaults."""
+        d = StackOptions()
+        out: list[str] = []
+        for opt, name in (("--plant-timeout", "plant_timeout"),
+                          ("--gcs-timeout", "gcs_timeout")):
+            if getattr(self, name) != getattr(d, name):
+                out += [opt, repr(float(getattr(self, name)))]
+        if self.gcs_loss_action != d.gcs_loss_action:
+            out += ["--gcs-loss-action", self.gcs_loss_action]
+        return out
 
 
 @dataclass
@@ -134,14 +189,17 @@ def stop_children(children: list[Child], grace: float = 5.0) -> None:
 
 def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realtime: bool,
         ports: Ports, progress=None, sysid: int = 1, cancel: threading.Event | None = None,
-        signing_key_file: Path | None = None) -> dict:
-    """Fly the scenario through the SITL stack; returns the onboard rows and timing info.
+        signing_key_file: Path | None = None, options: StackOptions | None = None) -> dict:
+    """Fly the scenario through the SITL stack; returns the onboard rows, timing info and the
+    processes' exit lines (``bridge_exit``, ``fcu_exit``).
+    ``options``: link faults and failsafes passed to the processes (StackOptions).
     ``signing_key_file``: a MAVLink 2 signing key file for the firmware and this ground station
     (ValueError naming it, before anything starts, if it is not a valid key file).
 
     Raises ProcessDied, ClientError or RuntimeError on failure, always after cleaning up.
     """
     key = load_key(signing_key_file) if signing_key_file is not None else None
+    opts = options if options is not None else StackOptions()
     out.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix="fcu-", dir=out))
     children: list[Child] = []
@@ -152,11 +210,13 @@ def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realti
                        f"{rate:g}", "--quiet"] + (["--realtime"] if realtime else [])
         if sysid != 1:
             bridge_args += ["--sysid", str(sysid)]
+        bridge_args += opts.bridge_args()
         children.append(_spawn("sim-bridge", bridge_args, out / "sim-bridge.log"))
         fcu_args = ["-m", "fcu.app", "--mode", "realtime" if realtime else "lockstep", "--rate",
                     f"{rate:g}", "--plant", f"127.0.0.1:{ports.plant}", "--gcs-port",
                     str(ports.gcs), "--api-port", str(ports.api), "--sysid", str(sysid),
                     "--params", str(work / "params.params"), "--log-dir", str(work / "logs")]
+        fcu_args += opts.fcu_args()
         if signing_key_file is not None:
             fcu_args += ["--signing-key", str(Path(signing_key_file).resolve())]
         children.append(_spawn("fcu", fcu_args, out / "fcu.log"))
@@ -222,7 +282,9 @@ def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realti
         rows, meta = read_log(logs[-1])
         rows = [r for r in rows if r[0] <= duration + 1e-9]
         return {"rows": rows, "wall": wall, "changed": changed, "meta": meta,
-                "statustexts": list(client.statustexts)}
+                "statustexts": list(client.statustexts),
+                "bridge_exit": _exit_line(out / "sim-bridge.log", "sim-bridge: stopped"),
+                "fcu_exit": _exit_line(out / "fcu.log", f"fcu: {fcu_args[3]} exit:")}
     finally:
         stop_children(children)
         if client is not None:
@@ -231,6 +293,15 @@ def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realti
         for p in sorted(work.rglob("*"), reverse=True):
             p.unlink() if p.is_file() else p.rmdir()
         work.rmdir()
+
+
+def _exit_line(log: Path, prefix: str) -> str:
+    """The last line of a process's log that starts with ``prefix`` (its exit summary)."""
+    try:
+        lines = log.read_text(errors="replace").splitlines()
+    except OSError:
+        return ""
+    return next((ln for ln in reversed(lines) if ln.startswith(prefix)), "")
 
 
 def _same(a: float, b: float) -> bool:

@@ -65,7 +65,7 @@ from typing import TextIO
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fcu.argtypes import int_range
+from fcu.argtypes import bounded, int_range, probability
 from fcu.mavlink_link import Addr, UdpLink
 from fcu.wire import LOCKSTEP, actuator_from_message, odometry_from_state
 from sim_bridge.plant import PlantParams, State, rk4_step
@@ -568,18 +568,24 @@ def _positive(text: str) -> float:
     return x
 
 
-def _probability(text: str) -> float:
-    x = _finite(text)
-    if not 0.0 <= x <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be a probability within [0, 1], got {text!r}")
-    return x
-
-
-def _delay_ms(text: str) -> float:
-    x = _finite(text)
-    if not 0.0 <= x <= 10000.0:
-        raise argparse.ArgumentTypeError(f"must be within [0, 10000] ms, got {text!r}")
-    return x
+def add_fault_options(p: argparse.ArgumentParser) -> None:
+    """The link-fault options (``--loss --dup --reorder --delay --fault-seed``), shared by
+    ``sim-bridge`` and ``gcs sitl`` so both parse the same values the same way."""
+    f = p.add_argument_group("link faults (per datagram, both directions; see docs/faults.md)")
+    f.add_argument("--loss", type=probability("--loss"), default=0.0, metavar="P",
+                   help="probability that a state frame sent or an actuator reply received is "
+                        "lost (default 0)")
+    f.add_argument("--dup", type=probability("--dup"), default=0.0, metavar="P",
+                   help="probability that a datagram is duplicated (default 0)")
+    f.add_argument("--reorder", type=probability("--reorder"), default=0.0, metavar="P",
+                   help="probability that a datagram is held and delivered after the next one "
+                        "(default 0)")
+    f.add_argument("--delay", type=bounded("--delay", 0.0, 10000.0, unit="ms"), default=0.0,
+                   metavar="MS",
+                   help="fixed extra latency of every state frame sent [ms] (default 0)")
+    f.add_argument("--fault-seed", type=int_range("--fault-seed", 0, 2**63 - 1), default=0,
+                   metavar="N",
+                   help="seed of the fault pattern (default 0): same seed, same faults")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -610,20 +616,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--compid", type=int_range("--compid", 1, 255), default=51,
                    help="MAVLink component id (default 51)")
     p.add_argument("--quiet", action="store_true", help="no notices on stderr (summary only)")
-    f = p.add_argument_group("link faults (per datagram, both directions; see docs/faults.md)")
-    f.add_argument("--loss", type=_probability, default=0.0, metavar="P",
-                   help="probability that a state frame sent or an actuator reply received is "
-                        "lost (default 0)")
-    f.add_argument("--dup", type=_probability, default=0.0, metavar="P",
-                   help="probability that a datagram is duplicated (default 0)")
-    f.add_argument("--reorder", type=_probability, default=0.0, metavar="P",
-                   help="probability that a datagram is held and delivered after the next one "
-                        "(default 0)")
-    f.add_argument("--delay", type=_delay_ms, default=0.0, metavar="MS",
-                   help="fixed extra latency of every state frame sent [ms] (default 0)")
-    f.add_argument("--fault-seed", type=int_range("--fault-seed", 0, 2**63 - 1), default=0,
-                   metavar="N",
-                   help="seed of the fault pattern (default 0): same seed, same faults")
+    add_fault_options(p)
     return p
 
 

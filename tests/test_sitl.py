@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -219,3 +220,45 @@ def test_two_vehicles_at_once_do_not_cross_talk(tmp_path):
             if m.get_srcSystem() != 255:  # our own heartbeats are in the tlog too
                 seen.add(m.get_srcSystem())
         assert seen == {sysid}
+
+
+def test_sitl_passes_link_faults_and_failsafes_and_lockstep_rows_stay_identical(tmp_path):
+    """gcs sitl hands the bridge's fault options and the firmware's failsafe options to the
+    processes: the bridge injects and counts the faults, the firmware reports the ground-station
+    loss (--gcs-timeout 0.2 s simulated is far below the 1 Hz wall heartbeat of the ground
+    station at lockstep speed), and the lockstep telemetry is byte-identical to the loss-free
+    flight (the pinned hash)."""
+    ports = free_ports(3)
+    out = tmp_path / "faulty"
+    r = run_gcs("sitl", "paper", "--out", str(out), "--duration", "6", *port_args(ports),
+                "--loss", "0.1", "--dup", "0.05", "--reorder", "0.05", "--delay", "0.1",
+                "--fault-seed", "3", "--resend-timeout", "0.003", "--plant-timeout", "2",
+                "--gcs-timeout", "0.2", "--gcs-loss-action", "continue", timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    data = (out / "telemetry.csv").read_bytes()
+    assert hashlib.sha256(data).hexdigest() == PAPER_6S_SHA256, "faults changed the rows"
+    bridge_line = (out / "sim-bridge.log").read_text().strip().splitlines()[-1]
+    n = {k: int(v) for k, v in re.findall(r"(\w+)=(\d+)\b(?!\.)", bridge_line)}
+    assert n["lost_tx"] > 100 and n["lost_rx"] > 100 and n["dup_tx"] > 20, bridge_line
+    assert n["reordered_tx"] > 20 and n["delayed"] > 3000 and n["resends"] > 200, bridge_line
+    assert f"sitl: {bridge_line}" in r.stdout  # gcs sitl reports what was injected
+    fcu_log = (out / "fcu.log").read_text()
+    assert "resets 0, missed 0," in fcu_log and "ground station link lost: continuing" in fcu_log
+    assert stack_pids(ports) == []
+
+
+def test_sitl_bad_fault_and_failsafe_options_start_nothing(tmp_path):
+    cases = [("--loss", "1.5"), ("--dup", "nan"), ("--reorder", "-0.1"), ("--delay", "20000"),
+             ("--fault-seed", "x"), ("--resend-timeout", "0"), ("--plant-timeout", "0"),
+             ("--gcs-timeout", "-1"), ("--gcs-loss-action", "rtl")]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    procs = [(subprocess.Popen([sys.executable, "-m", "groundstation.cli", "sitl", "paper",
+                                "--out", str(tmp_path / opt), opt, val],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env=env), opt) for opt, val in cases]
+    for p, opt in procs:
+        out, err = p.communicate(timeout=60)
+        lines = err.strip().splitlines()
+        assert p.returncode == 2 and len(lines) == 1 and opt in lines[0], (opt, err)
+        assert not (tmp_path / opt).exists()
