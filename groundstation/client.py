@@ -151,6 +151,7 @@ class VehicleClient:
         self._chunks: dict[tuple[int, int, int], tuple[float, dict[int, str]]] = {}
         self._new_texts: list[str] = []  # completed STATUSTEXTs not yet seen by a waiter
         self._confirmation = 0
+        self.heartbeats = True  # send HEARTBEAT at 1 Hz while pumping (False: a silent station)
         self._next_hb = time.monotonic()
         self._heartbeat()
 
@@ -180,7 +181,7 @@ class VehicleClient:
                                               M.MAV_STATE_ACTIVE, 3))
 
     def _maybe_heartbeat(self, now: float) -> None:
-        if now >= self._next_hb:
+        if now >= self._next_hb and self.heartbeats:
             self._heartbeat()
             self._next_hb += HEARTBEAT_PERIOD
             if self._next_hb <= now:  # we were not pumping for a while: re-anchor
@@ -196,7 +197,7 @@ class VehicleClient:
         from the target system that arrived (all received messages go to the tlog)."""
         now = time.monotonic()
         self._maybe_heartbeat(now)
-        wait = max(0.0, min(timeout, self._next_hb - now))
+        wait = max(0.0, min(timeout, self._next_hb - now) if self.heartbeats else timeout)
         try:
             ready, _, _ = select.select([self.link.sock], [], [], wait)
         except InterruptedError:

@@ -403,3 +403,87 @@ def test_time_going_back_beyond_the_late_window_is_a_reset():
     assert core.on_state(0, hover_meas()) == (0.0, (0.0, 0.0, 0.0))  # a restarted plant
     assert core.c.resets == 1 and core.c.late == 0 and not core.running
     assert texts == ["plant reset detected (time went backwards): maneuver stopped"]
+
+
+# -- ground-station link loss in real time (wall-clock timeout) --------------------------------
+GCS_HB = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                     M.MAV_STATE_ACTIVE, 3)
+
+
+def rows_for(c: VehicleClient, seconds: float) -> list[tuple[float, float, float, float]]:
+    """(wall, t, rho, v_s) of every streamed telemetry row within ``seconds`` of wall time;
+    unless the client is silent (``heartbeats`` off) it sends a HEARTBEAT every 0.1 s."""
+    out = []
+    end = time.monotonic() + seconds
+    next_hb = 0.0
+    while time.monotonic() < end:
+        if c.heartbeats and time.monotonic() >= next_hb:
+            c.send(GCS_HB)
+            next_hb = time.monotonic() + 0.1
+        for m in c.recv(0.02):
+            if m.get_type() == "DEBUG_FLOAT_ARRAY":
+                out.append((time.monotonic(), m.data[COL_T], m.data[COL_RHO], m.data[COL_VS]))
+    return out
+
+
+def realtime_gcs_silence(tmp: Path, action: str, timeout: float = 0.8):
+    """Real-time stack with --gcs-timeout TIMEOUT (wall) and SPD_RAMP_T 0.5 s: fly 1 s talking,
+    then a silent ground station (it still listens: the firmware streams to a peer for 10 s) for
+    2.5 s, then talk again; yields the client and the rows of each phase."""
+    fw_args = ("--mode", "realtime", "--gcs-timeout", f"{timeout:g}", "--gcs-loss-action", action)
+    with stack(tmp, ("paper", "--realtime"), fw_args) as (fw, _), fw.client() as c:
+        assert c.param_set("SPD_RAMP_T", 0.5)[0]  # (replies: the link is not silent yet)
+        assert c.set_message_interval(DFA, 20000) == 0
+        assert c.arm() == 0 and c.start() == 0
+        before = rows_for(c, 1.0)
+        c.heartbeats = False
+        c.send(GCS_HB)  # the last word before the silence
+        t_quiet = time.monotonic()
+        silent = rows_for(c, 2.5)
+        texts_silent = list(c.statustexts)
+        c.heartbeats = True
+        c.send(GCS_HB)
+        yield c, before, silent, texts_silent, t_quiet
+        assert c.disarm() == 0
+    assert "non-finite 0" in last_line(fw.stderr)
+
+
+def _lost_wall(c: VehicleClient, silent, texts: list[str], what: str) -> tuple[float, float]:
+    t_lost = _lost_at(texts, what)  # maneuver time in the STATUSTEXT
+    wall = next(w for w, t, _, _ in silent if t >= t_lost)
+    return t_lost, wall
+
+
+def test_realtime_gcs_loss_hold_pauses_and_holds_until_continue(tmp_path):
+    run = realtime_gcs_silence(tmp_path, "hold")
+    c, before, silent, texts, t_quiet = next(run)
+    t_lost, wall_lost = _lost_wall(c, silent, texts, "holding on the path")
+    # the timeout is wall time: 0.8 s after the last message (a row every 20 ms, so +-0.05)
+    assert 0.75 < wall_lost - t_quiet < 1.3, wall_lost - t_quiet
+    assert before[-1][3] > 0.0 and all(r[3] > 0.0 for r in silent if r[1] < t_lost)
+    held = [r for r in silent if r[1] > t_lost + 0.5 + 0.05]  # after the SPD_RAMP_T ramp
+    assert len(held) > 30 and all(r[3] == 0.0 for r in held)
+    # held on the path: rho moves only by the path-following correction w_s (as in lockstep)
+    assert max(r[2] for r in held) - min(r[2] for r in held) < 0.1
+    assert held[-1][1] > held[0][1] + 0.5  # the maneuver clock runs on (it is a pause)
+    # talking again: reported, still holding; MAV_CMD_DO_PAUSE_CONTINUE continues
+    still = rows_for(c, 0.5)
+    assert any(t.startswith("ground station link back: still holding") for t in c.statustexts)
+    assert still and all(r[3] == 0.0 for r in still)
+    assert c.command(M.MAV_CMD_DO_PAUSE_CONTINUE, 1) == 0
+    resumed = rows_for(c, 1.0)
+    assert resumed[-1][3] > 0.0 and resumed[-1][1] > still[-1][1]
+    next(run, None)
+
+
+def test_realtime_gcs_loss_continue_keeps_flying(tmp_path):
+    run = realtime_gcs_silence(tmp_path, "continue")
+    c, _, silent, texts, t_quiet = next(run)
+    t_lost, wall_lost = _lost_wall(c, silent, texts, "continuing the maneuver")
+    assert 0.75 < wall_lost - t_quiet < 1.3, wall_lost - t_quiet
+    after = [r for r in silent if r[1] > t_lost]
+    assert len(after) > 50 and all(r[3] > 0.0 for r in after)
+    assert after[-1][2] > after[0][2]  # rho keeps moving
+    rows_for(c, 0.3)
+    assert "ground station link back" in c.statustexts
+    next(run, None)
