@@ -7,8 +7,9 @@ Intervals are per link and settable with MAV_CMD_SET_MESSAGE_INTERVAL (interval 
 disables; 0 restores the default).
 
 Frames: positions and attitudes are sent in NED/FRD as MAVLink defines them (fcu.frames).
-NAMED_VALUE_FLOAT carries m_hat [kg], rho [-], w_s [1/s], v_s [1/s] and sat_count (steps on
-which a guard saturated, fcu.control.outer_loop.SAT_*); in real time also
+NAMED_VALUE_FLOAT carries m_hat [kg], rho [-], w_s [1/s], v_s [1/s], sat_count (steps on
+which a guard saturated, fcu.control.outer_loop.SAT_*) and dropped (datagrams and messages
+dropped on every link, the count SYS_STATUS errors_comm clips at 65535); in real time also
 jitter_us (the largest period error since the previous report [us]) and overruns (a count).
 DEBUG_FLOAT_ARRAY named
 "maneuver" (off by default) carries one full telemetry row (groundstation.telemetry columns
@@ -164,6 +165,9 @@ def build(mid: int, fw, time_boot_ms: int) -> list[M.MAVLink_message]:
                M.MAVLink_named_value_float_message(time_boot_ms, b"v_s", ev.v_s)]
         out.append(M.MAVLink_named_value_float_message(
             time_boot_ms, b"sat_count", float(sum(core.c.saturations.values()))))
+        # every datagram or message dropped on any link (SYS_STATUS errors_comm stops at 65535)
+        out.append(M.MAVLink_named_value_float_message(time_boot_ms, b"dropped",
+                                                       float(fw.dropped_total())))
         if not fw.lockstep:  # real time: the loop's health since the last report
             out.append(M.MAVLink_named_value_float_message(time_boot_ms, b"jitter_us",
                                                            fw.jitter_window_max))
