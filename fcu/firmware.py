@@ -149,13 +149,15 @@ class FirmwareCore:
         self.armed = False
 
     def start(self) -> str | None:
-        """Start the maneuver at the next frame; returns a refusal reason or None."""
+        """Start the maneuver at the next frame; returns a refusal reason or None. Without a
+        mission the PTH_ path must pass fcu.params.path_problem (Assumption 1) and
+        path_flyability (tilt, thrust and f_z demand within LIM_TILT, LIM_THR_MAX, LIM_FZ_MIN)."""
         if not self.armed:
             return "start refused: not armed"
         if self.running:
             return "start refused: the maneuver is already running"
-        if self.mission is None:
-            problem = ptable.path_problem(self.values)
+        if self.mission is None:  # the PTH_ path: Assumption 1, then tilt and thrust demand
+            problem = ptable.path_problem(self.values) or ptable.path_flyability(self.values)
             if problem:
                 return f"start refused: {problem}"
         self.running = True

@@ -294,3 +294,20 @@ def path_problem(values: dict[str, float]) -> str | None:
         return (f"|r_d^rho| may fall to {max(bound, 0.0):.3g} (near rho={where:.4g}), below "
                 f"PTH_MIN_DRHO={v['PTH_MIN_DRHO']:g}, but the speed mode divides v_s by it")
     return None
+
+
+def path_flyability(values: dict[str, float]) -> str | None:
+    """Flyability of the PTH_ path with the SPD_ profile (fcu.control.flyability): a reason if
+    its feed-forward demand over rho in [MAN_RHO0 - PTH_CHK_SPAN, MAN_RHO0 + PTH_CHK_SPAN] and
+    one period of the speed profile needs more tilt than LIM_TILT, more thrust than LIM_THR_MAX
+    (mass 1/MAN_KHAT0) or mu_dz + g below LIM_FZ_MIN; else None. Call after ``path_problem``
+    (Assumption 1) has passed."""
+    from fcu.control.flyability import flyability_problem
+
+    v = defaults()
+    v.update(values)
+    cfg = controller_config(v)
+    rho0, span = v["MAN_RHO0"], v["PTH_CHK_SPAN"]
+    lim = cfg.limits
+    return flyability_problem(cfg.path, cfg.speed, rho0 - span, rho0 + span, cfg.g,
+                              1.0 / v["MAN_KHAT0"], lim.tilt_max, lim.thrust_max, lim.fz_min)

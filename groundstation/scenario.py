@@ -305,6 +305,12 @@ def parse_scenario(doc: dict, source: str) -> Scenario:
         if isinstance(plan, str):
             raise ScenarioError(source, "mission", plan)
 
+    if not waypoints:  # the PTH_ path is flown: its tilt and thrust demand (the firmware's
+        full.update(values)  # start check, fcu.params.path_flyability)
+        problem = ptable.path_flyability(full)
+        if problem:
+            raise ScenarioError(source, "path", problem)
+
     run = _table(source, doc, "run", {"duration", "rate"})
     duration = _number(source, "run.duration", run.get("duration", 200.0), positive=True)
     rate = _number(source, "run.rate", run.get("rate", 500.0), positive=True)
