@@ -379,6 +379,10 @@ def test_upload_during_a_mission_flight_is_refused_and_progress_stays_consistent
             assert [it.seq for it in download_mission(c)] == list(range(7))  # still the square
             r = fw.gcs("mission", "clear")  # accepted: flown from the next start on
             assert r.returncode == 0, r.stderr
+            # what the firmware sent before it took the clear (it acknowledged the clear, so
+            # all of that is in this client's socket buffer by now) does not count
+            while c.recv(0.0):
+                pass
             n_texts = len(c.statustexts)
             after: list[int] = []
             end = time.monotonic() + 20.0
