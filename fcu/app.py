@@ -46,18 +46,22 @@ from pathlib import Path
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu import streams, wire
-from fcu.argtypes import bounded, cpu, hostport, pin_to_cpu
+from fcu.argtypes import bounded, hostport
 from fcu.firmware import LATE_WINDOW_US, FirmwareCore
 from fcu.mavlink_link import Addr, UdpLink
 from fcu.mission import build_plan
 from fcu.mission_server import MissionServer
 from fcu.onboard_log import LogWriter
 from fcu.param_server import ParamServer, statustext_messages
+from fcu.scheduling import add_scheduling_options, apply_scheduling
 
 M = mavlink
 PEER_TIMEOUT_S = 10.0  # a ground station that says nothing for this long stops getting telemetry
 PLANT_TIMEOUT_S = 0.5  # default --plant-timeout: no state for this long [s wall] = link lost
 GCS_LOSS_ACTIONS = ("continue", "hold", "land")
+GCS_BATCH = 64  # datagrams read from one ground-station link per poll (a flood is shed)
+DEFAULT_SPIN_US = 200.0  # default --spin-us: real time, polling awake before each tick [us]
+TICK_MARGIN_S = 50e-6  # real time: ground-station decoding stops this long before a tick [s]
 
 
 def _param_int(x: float) -> int:
@@ -125,6 +129,8 @@ class Firmware:
         self.gcs_lost = False
         self.gcs_held = False  # the hold of the current loss paused the maneuver
         self._newest_usec = -1
+        self._socks = [self.plant.sock] + [g.sock for g in self.gcs]
+        self.spin = DEFAULT_SPIN_US / 1e6  # real time: [s] before a tick spent polling, awake
         for w in self.params.warnings:
             print(f"fcu: {w}", file=sys.stderr)
 
@@ -353,8 +359,8 @@ class Firmware:
         return []
 
     # -- receive --------------------------------------------------------------------------
-    def handle_gcs(self, link: UdpLink, now: float) -> None:
-        msgs = link.recv(now)
+    def handle_gcs(self, link: UdpLink, now: float, deadline: float | None = None) -> None:
+        msgs = link.recv(now, GCS_BATCH, deadline)
         if msgs and (not link.signing or any(m.get_signed() for m, _ in msgs)):
             self._gcs_heard(now)  # with signing, only a signed message proves the link
         while link.new_peers:  # greet a new ground station with a HEARTBEAT before answering
@@ -537,10 +543,12 @@ class Firmware:
         else:
             self._run_realtime()
 
-    def _poll(self, timeout: float, now: float) -> None:
-        socks = [self.plant.sock] + [g.sock for g in self.gcs]
+    def _poll(self, timeout: float, now: float, deadline: float | None = None) -> None:
+        """Wait up to ``timeout`` [s] for datagrams and handle them: the plant's first, then
+        the ground stations' (decoded until ``deadline`` [s monotonic], the next real-time
+        tick; shed after it)."""
         try:
-            ready, _, _ = select.select(socks, [], [], max(0.0, timeout))
+            ready, _, _ = select.select(self._socks, [], [], max(0.0, timeout))
         except InterruptedError:
             return
         if not ready:
@@ -550,7 +558,7 @@ class Firmware:
             self.handle_plant(t0)
         for g in self.gcs:
             if g.sock in ready:
-                self.handle_gcs(g, t0)
+                self.handle_gcs(g, t0, deadline)
         self._busy += time.monotonic() - t0
 
     def _services(self, now: float, next_hk: float) -> float:
@@ -585,7 +593,11 @@ class Firmware:
             now = time.monotonic()
             next_hk = self._services(now, next_hk)
             if now < next_tick:
-                self._poll(min(next_tick - now, 0.002 if self.params_busy() else 0.05), now)
+                # sleep in select() until shortly before the tick, then poll without sleeping:
+                # waking a sleeping process costs tens of microseconds of jitter here
+                wait = next_tick - now - self.spin
+                self._poll(min(wait, 0.002 if self.params_busy() else 0.05) if wait > 0.0
+                           else 0.0, now, next_tick - TICK_MARGIN_S)
                 continue
             # the tick: period error and overruns, then one step with the newest state
             late = now - next_tick
@@ -681,9 +693,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="MAVLink 2 signing key file (64 hexadecimal characters): sign what the "
                     "ground-station links send, refuse unsigned parameter writes, commands and "
                     "mission uploads")
-    ap.add_argument("--cpu", type=cpu("--cpu"), default=None, metavar="N",
-                    help="run on CPU N only (gcs sitl pins a lockstep vehicle's firmware and "
-                         "plant to one CPU)")
+    add_scheduling_options(ap)
+    ap.add_argument("--spin-us", type=bounded("--spin-us", 0.0, 10000.0, unit="us"),
+                    default=DEFAULT_SPIN_US, metavar="US",
+                    help="real time: poll awake for the last US microseconds before each tick "
+                         f"instead of sleeping (default {DEFAULT_SPIN_US:g}; 0 = always sleep)")
     return ap
 
 
@@ -723,7 +737,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fcu: error: cannot open a port: {e}", file=sys.stderr)
         return 2
 
-    pin_to_cpu(args.cpu)
+    fw.spin = args.spin_us / 1e6
+    for w in apply_scheduling(args.cpu, args.rt_priority, not fw.lockstep):
+        print(f"fcu: warning: {w}", file=sys.stderr)
 
     def on_signal(signum, frame):
         fw.stop_requested = True
@@ -735,7 +751,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{args.plant[0]}:{args.plant[1]} (from {here[0]}:{here[1]}), gcs "
           f"{args.bind}:{args.gcs_port}, api {args.bind}:{args.api_port}"
           + (", signing required" if key is not None else "")
-          + (f", on CPU {args.cpu}" if args.cpu is not None else ""), file=sys.stderr,
+          + (f", on CPU {args.cpu}" if args.cpu is not None else "")
+          + (f", SCHED_FIFO {args.rt_priority}" if args.rt_priority and not fw.lockstep
+             else ""), file=sys.stderr,
           flush=True)
     try:
         fw.run()

@@ -100,14 +100,3 @@ def cpu(name: str) -> Callable[[str], int]:
         return v
 
     return parse
-
-
-def pin_to_cpu(index: int | None) -> None:
-    """Run this process on CPU ``index`` only (None: leave the affinity alone).
-
-    Lockstep pairs run on one CPU: the firmware and the plant never compute at the same time
-    (each waits for the other's datagram), and on this machine a wake-up on the same CPU is a
-    plain context switch, several times cheaper than waking an idle CPU (docs/performance.md).
-    """
-    if index is not None:
-        os.sched_setaffinity(0, {index})

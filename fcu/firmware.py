@@ -90,6 +90,8 @@ class FirmwareCore:
         self.c = FrameCounters()
         self.frozen = False  # plant-link failsafe: controller and maneuver clock frozen
         self._resync = False  # the next frame re-anchors the maneuver clock after a failsafe
+        self._verdict: tuple[tuple, str | None] | None = None  # (parameter values, problem)
+        self.path_verdict()  # checked now, at boot, not in the first start command's tick
 
     # -- parameters and commands ----------------------------------------------------------
     def _build_config(self) -> ControllerConfig:
@@ -98,6 +100,16 @@ class FirmwareCore:
         if plan is not None:
             cfg = replace(cfg, path=plan.path, speed=plan.speed)
         return replace(cfg, scale=self.scale) if self.scale is not None else cfg
+
+    def path_verdict(self) -> str | None:
+        """Why the PTH_ path cannot be flown (fcu.params.path_problem, then path_flyability),
+        or None. Cached per parameter set: the dense sampling costs milliseconds, which a
+        start command in the real-time loop must not pay again for parameters it has seen."""
+        key = tuple(sorted(self.values.items()))
+        if self._verdict is None or self._verdict[0] != key:
+            problem = ptable.path_problem(self.values) or ptable.path_flyability(self.values)
+            self._verdict = (key, problem)
+        return self._verdict[1]
 
     def set_mission(self, plan) -> None:
         """Fly ``plan`` (a fcu.mission.MissionPlan, or None for the PTH_ path) from the next
@@ -157,7 +169,7 @@ class FirmwareCore:
         if self.running:
             return "start refused: the maneuver is already running"
         if self.mission is None:  # the PTH_ path: Assumption 1, then tilt and thrust demand
-            problem = ptable.path_problem(self.values) or ptable.path_flyability(self.values)
+            problem = self.path_verdict()
             if problem:
                 return f"start refused: {problem}"
         self.running = True

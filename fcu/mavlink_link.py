@@ -22,6 +22,7 @@ from __future__ import annotations
 import errno
 import socket
 import struct
+import time
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -29,6 +30,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from fcu import signing as sig
 
 Addr = tuple[str, int]
+
+ALWAYS_DECODED = 4  # datagrams of one recv() decoded whatever its deadline (see recv)
 
 # -- the MAVLink 2 frame, for the lean codec of the hot path (fcu.wire) ----------------------
 # header: magic 0xFD, payload length, incompat flags, compat flags, seq, sysid, compid, msgid
@@ -283,12 +286,18 @@ class UdpLink:
         self.last_peer = addr
         self.stats.rx_messages += messages
 
-    def recv(self, now: float = 0.0,
-             max_datagrams: int = 256) -> list[tuple[mavlink.MAVLink_message, Addr]]:
+    def recv(self, now: float = 0.0, max_datagrams: int = 256,
+             deadline: float | None = None) -> list[tuple[mavlink.MAVLink_message, Addr]]:
         """Read and decode every waiting datagram (up to ``max_datagrams``) without
-        blocking."""
+        blocking. ``deadline`` [s, time.monotonic]: datagrams beyond the first ALWAYS_DECODED
+        read after it are not decoded but shed (counted in ``rx_dropped`` as "shed"): under
+        a flood the owner's loop keeps its rate, and the backlog does not grow behind it."""
         out: list[tuple[mavlink.MAVLink_message, Addr]] = []
-        for data, addr in self.recv_datagrams(max_datagrams):
+        clock = time.monotonic
+        for i, (data, addr) in enumerate(self.recv_datagrams(max_datagrams)):
+            if deadline is not None and i >= ALWAYS_DECODED and clock() >= deadline:
+                self.stats.drop("shed")
+                continue
             msgs = self.decode_datagram(data)
             if msgs:
                 self.heard(addr, now, len(msgs))

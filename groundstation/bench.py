@@ -48,6 +48,7 @@ from pathlib import Path
 
 PAYLOAD = b"x" * 64
 REALTIME_RATES = (250, 500, 1000)
+RT_PRIORITY = 50  # SCHED_FIFO priority asked for the real-time processes (refused: normal)
 STREAM_INTERVAL_US = 20000  # 50 Hz
 EXIT_LINE = re.compile(r"overruns (\d+), period error p50 (\d+) us, p99 (\d+) us, max (\d+) us")
 STEPS = re.compile(r"steps (\d+)")
@@ -272,11 +273,13 @@ def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
         try:
             children.append(_spawn("sim-bridge", [
                 "-m", "sim_bridge.bridge", "paper", "--port", str(plant), "--rate", f"{rate:g}",
-                "--realtime", "--quiet"], out / "sim-bridge.log"))
+                "--realtime", "--quiet", "--rt-priority", str(RT_PRIORITY)],
+                out / "sim-bridge.log"))
             fcu = _spawn("fcu", [
                 "-m", "fcu.app", "--mode", "realtime", "--rate", f"{rate:g}", "--plant",
                 f"127.0.0.1:{plant}", "--gcs-port", str(gcs), "--api-port", str(api),
-                "--params", str(out / "fcu.params"), "--log-dir", str(out / "logs")],
+                "--params", str(out / "fcu.params"), "--log-dir", str(out / "logs"),
+                "--rt-priority", str(RT_PRIORITY)],
                 out / "fcu.log")
             children.append(fcu)
 

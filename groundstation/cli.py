@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+from fcu.argtypes import int_range
 from fcu.argtypes import nonnegative as _nonnegative
 from fcu.argtypes import positive as _positive
 from groundstation.client import ClientError
@@ -109,7 +110,7 @@ def cmd_sitl(args: argparse.Namespace) -> int:
     base = Ports(args.plant_port, args.gcs_port, args.api_port)
     options = StackOptions(args.loss, args.dup, args.reorder, args.delay, args.fault_seed,
                            args.resend_timeout, args.plant_timeout, args.gcs_timeout,
-                           args.gcs_loss_action)
+                           args.gcs_loss_action, args.rt_priority)
     vehicles = [(i + 1, base.instance(i), out if n == 1 else out / f"vehicle{i + 1}")
                 for i in range(n)]
     console = Console(stderr=True)
@@ -297,6 +298,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "without a reply (default 0.05)")
     fs = st.add_argument_group("firmware failsafes (passed to fcu; see docs/faults.md)")
     add_failsafe_options(fs)
+    st.add_argument("--rt-priority", type=int_range("--rt-priority", 0, 99), default=0,
+                    metavar="P", help="--realtime: run fcu and sim-bridge at SCHED_FIFO "
+                    "priority P where the OS allows it (default 0 = normal)")
     st.set_defaults(func=cmd_sitl)
 
     pl = sub.add_parser("plot", help="redraw Figures 3-6 from a telemetry.csv or a .tlog")

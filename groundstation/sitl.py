@@ -74,7 +74,8 @@ class StackOptions:
     (probabilities per datagram, ``delay_ms`` [ms], ``fault_seed``), the bridge's lockstep
     ``resend_timeout`` [s wall], and the firmware's failsafes (``plant_timeout`` [s wall],
     ``gcs_timeout`` [s; simulated in lockstep, 0 = off], ``gcs_loss_action``). The defaults
-    are the processes' own; values are validated by the command line (fcu.argtypes)."""
+    are the processes' own; values are validated by the command line (fcu.argtypes).
+    ``rt_priority``: SCHED_FIFO priority of both processes in real time (0 = normal)."""
 
     loss: float = 0.0
     dup: float = 0.0
@@ -85,6 +86,7 @@ class StackOptions:
     plant_timeout: float = 0.5
     gcs_timeout: float = 0.0
     gcs_loss_action: str = "hold"
+    rt_priority: int = 0  # both processes: SCHED_FIFO priority in real time (0 = normal)
 
     @property
     def faults(self) -> bool:
@@ -101,7 +103,10 @@ class StackOptions:
                 out += [opt, repr(float(getattr(self, name)))]
         if self.fault_seed != d.fault_seed:
             out += ["--fault-seed", str(self.fault_seed)]
-        return out
+        return out + self._rt_args()
+
+    def _rt_args(self) -> list[str]:
+        return ["--rt-priority", str(self.rt_priority)] if self.rt_priority else []
 
     def fcu_args(self) -> list[str]:
         """fcu options for the values that are not its defaults."""
@@ -113,7 +118,7 @@ class StackOptions:
                 out += [opt, repr(float(getattr(self, name)))]
         if self.gcs_loss_action != d.gcs_loss_action:
             out += ["--gcs-loss-action", self.gcs_loss_action]
-        return out
+        return out + self._rt_args()
 
 
 @dataclass

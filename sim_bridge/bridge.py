@@ -65,8 +65,9 @@ from typing import TextIO
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fcu.argtypes import bounded, cpu, int_range, pin_to_cpu, probability
+from fcu.argtypes import bounded, int_range, probability
 from fcu.mavlink_link import Addr, UdpLink
+from fcu.scheduling import add_scheduling_options, apply_scheduling
 from fcu.wire import (
     ACTUATORS_ID,
     LOCKSTEP,
@@ -634,9 +635,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--compid", type=int_range("--compid", 1, 255), default=51,
                    help="MAVLink component id (default 51)")
     p.add_argument("--quiet", action="store_true", help="no notices on stderr (summary only)")
-    p.add_argument("--cpu", type=cpu("--cpu"), default=None, metavar="N",
-                   help="run on CPU N only (gcs sitl pins a lockstep vehicle's firmware and "
-                        "plant to one CPU)")
+    add_scheduling_options(p)
     add_fault_options(p)
     return p
 
@@ -672,7 +671,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sim-bridge: argument --bind/--port: cannot bind {a.bind}:{a.port}: {reason}",
               file=err)
         return 2
-    pin_to_cpu(a.cpu)
+    for w in apply_scheduling(a.cpu, a.rt_priority, a.realtime):
+        print(f"sim-bridge: warning: {w}", file=err)
     faults = FaultSpec(a.loss, a.dup, a.reorder, a.delay / 1000.0, a.fault_seed)
     bridge = Bridge(plant, initial, rate, REALTIME_MODE if a.realtime else LOCKSTEP_MODE, link,
                     substeps=a.substeps, resend_timeout=a.resend_timeout, quiet=a.quiet, log=err,

@@ -20,6 +20,8 @@ from fcu.control.path import (
     Axis,
     Path,
     Term,
+    axis_derivatives_array,
+    axis_eval,
     min_tangent_norm,
     path_eval,
     second_derivative_bound,
@@ -122,6 +124,19 @@ def test_single_term_derivatives_match_finite_differences(f, a, b, c, rho):
 @given(path=paths, rho=rhos)
 def test_multi_term_derivatives_match_finite_differences(path, rho):
     _fd_check(path, rho)
+
+
+@SETTINGS
+@given(path=paths, rho=st.lists(rhos, min_size=1, max_size=20))
+def test_axis_derivatives_array_matches_axis_eval(path, rho):
+    """The array form used by the dense checks and the controller's scalar form agree."""
+    r = np.array(rho)
+    for axis in path.axes():
+        d1, d2 = axis_derivatives_array(axis, r)
+        for i, x in enumerate(rho):
+            _, e1, e2 = axis_eval(axis, x)
+            assert d1[i] == pytest.approx(e1, rel=1e-12, abs=1e-12)
+            assert d2[i] == pytest.approx(e2, rel=1e-12, abs=1e-12)
 
 
 @SETTINGS

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fcu.control.path import Path
+from fcu.control.path import Path, axis_derivatives_array
 from fcu.control.profiles import SpeedProfile
 
 MAX_RHO_SAMPLES = 100_001  # the rho grid is at most this fine (about 20 ms of numpy)
@@ -48,30 +48,6 @@ class Demand:
     thrust_at: tuple[float, float]
     fz_min: float
     fz_at: tuple[float, float]
-
-
-def _axis_arrays(axis, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """d/drho and d2/drho2 of one path axis on an array of rho (fcu.control.path.axis_eval)."""
-    d1 = np.zeros_like(rho)
-    d2 = np.zeros_like(rho)
-    for t in axis.terms:
-        s = t.b * rho + t.c
-        if t.f == "sin":
-            f1, f2 = np.cos(s), -np.sin(s)
-        elif t.f == "cos":
-            f1, f2 = -np.sin(s), -np.cos(s)
-        elif t.f == "atan":
-            q = 1.0 / (1.0 + s * s)
-            f1, f2 = q, -2.0 * s * q * q
-        elif t.f == "tanh":
-            th = np.tanh(s)
-            f1 = 1.0 - th * th
-            f2 = -2.0 * th * f1
-        else:  # lin
-            f1, f2 = np.ones_like(s), np.zeros_like(s)
-        d1 += t.a * t.b * f1
-        d2 += t.a * t.b * t.b * f2
-    return d1, d2
 
 
 def rho_grid(path: Path, rho_lo: float, rho_hi: float) -> np.ndarray:
@@ -103,7 +79,7 @@ def worst_demand(path: Path, speed: SpeedProfile, rho_lo: float, rho_hi: float, 
     period of the speed profile (module docstring). ``mass`` [kg] is the vehicle's assumed mass.
     In speed mode the caller has checked that |r_d^rho| stays away from zero."""
     rho = rho_grid(path, rho_lo, rho_hi)
-    d = [_axis_arrays(ax, rho) for ax in path.axes()]
+    d = [axis_derivatives_array(ax, rho) for ax in path.axes()]
     r1 = np.stack([x[0] for x in d])  # 3 x n
     r2 = np.stack([x[1] for x in d])
     if speed.mode == "speed":

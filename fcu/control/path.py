@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 Vec3 = tuple[float, float, float]
 
 FUNCTIONS = ("lin", "sin", "cos", "atan", "tanh")
@@ -104,12 +106,39 @@ def second_derivative_bound(path: Path) -> float:
     return math.sqrt(total)
 
 
+def axis_derivatives_array(axis: Axis, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """d/drho and d2/drho2 of one axis on an array of rho: ``axis_eval``'s formulas in numpy,
+    for the checks that sample a path densely (tests/test_path_profiles.py holds the two
+    together)."""
+    d1 = np.zeros_like(rho)
+    d2 = np.zeros_like(rho)
+    for t in axis.terms:
+        s = t.b * rho + t.c
+        if t.f == "sin":
+            f1, f2 = np.cos(s), -np.sin(s)
+        elif t.f == "cos":
+            f1, f2 = -np.sin(s), -np.cos(s)
+        elif t.f == "atan":
+            q = 1.0 / (1.0 + s * s)
+            f1, f2 = q, -2.0 * s * q * q
+        elif t.f == "tanh":
+            th = np.tanh(s)
+            f1 = 1.0 - th * th
+            f2 = -2.0 * th * f1
+        else:  # lin
+            f1, f2 = np.ones_like(s), np.zeros_like(s)
+        d1 += t.a * t.b * f1
+        d2 += t.a * t.b * t.b * f2
+    return d1, d2
+
+
 def min_tangent_norm(path: Path, rho_lo: float, rho_hi: float,
                      n: int = 20001) -> tuple[float, float]:
     """A certified lower bound of |r_d^rho| on [rho_lo, rho_hi], and where the sampled minimum is.
 
     Samples n points and subtracts the largest possible dip between samples,
-    ``sup|r_d^rho rho| * h / 2``. Returns (lower_bound, rho_at_sampled_min).
+    ``sup|r_d^rho rho| * h / 2``. Returns (lower_bound, rho_at_sampled_min). Vectorized: a
+    start command runs it inside the firmware loop (about 1 ms for the default n).
     """
     if n < 2:
         raise ValueError(f"min_tangent_norm needs n >= 2 samples, got {n}")
@@ -117,11 +146,10 @@ def min_tangent_norm(path: Path, rho_lo: float, rho_hi: float,
         _, d1, _ = path_eval(path, rho_lo)
         return math.sqrt(d1[0] ** 2 + d1[1] ** 2 + d1[2] ** 2), rho_lo
     h = (rho_hi - rho_lo) / (n - 1)
-    best, where = math.inf, rho_lo
-    for i in range(n):
-        rho = rho_lo + i * h
-        _, d1, _ = path_eval(path, rho)
-        m = math.sqrt(d1[0] ** 2 + d1[1] ** 2 + d1[2] ** 2)
-        if m < best:
-            best, where = m, rho
-    return best - second_derivative_bound(path) * h / 2.0, where
+    rho = rho_lo + np.arange(n) * h
+    sq = np.zeros(n)
+    for axis in path.axes():
+        d1, _ = axis_derivatives_array(axis, rho)
+        sq += d1 * d1
+    i = int(np.argmin(sq))
+    return math.sqrt(float(sq[i])) - second_derivative_bound(path) * h / 2.0, float(rho[i])
