@@ -17,7 +17,7 @@ from pymavlink.dialects.v20 import common as M
 from tests.stack import PY, ROOT, env, flying_stack, stop
 
 RATE_HZ = 500.0
-# datagrams/s over the three ports; the loop collapses between 50k/s and 100k/s (docs/faults.md)
+# datagrams/s over the three ports; past each tick's deadline a flood is shed (docs/faults.md)
 FLOOD_RATE = float(os.environ.get("FCU_FLOOD_RATE", "20000"))
 FLOOD_S = 3.0
 DFA = M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY
