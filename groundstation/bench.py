@@ -1,6 +1,7 @@
 """``gcs bench``: every performance figure of the project, measured in one run.
 
     gcs bench [--json FILE] [--quick]
+    gcs bench --scaling [--out DIR] [--quick]     (groundstation.scaling)
 
 Figures (medians where a measurement is repeated; JSON keys in brackets):
 
@@ -194,18 +195,20 @@ def udp_pingpong(seconds: float) -> float:
 
 
 # -- lockstep SITL ---------------------------------------------------------------------------
-def sitl_flight(duration: float) -> tuple[float, float]:
-    """Fly ``gcs sitl paper`` in lockstep at the default rate for ``duration`` simulated s on
-    free ports; return (control steps per second, real-time factor) of the flight phase."""
+def sitl_flight(duration: float, rate: float | None = None) -> tuple[float, float]:
+    """Fly ``gcs sitl paper`` in lockstep at ``rate`` [Hz] (default: the scenario's) for
+    ``duration`` simulated s on free ports; return (control steps per second, real-time
+    factor) of the flight phase."""
     from groundstation.scenario import load_scenario
     from groundstation.sitl import Ports, fly, lockstep_cpu
 
     sc = load_scenario("paper")
+    rate = sc.rate if rate is None else rate
     plant, gcs, api = free_ports(3)
     with tempfile.TemporaryDirectory(prefix="gcs-bench-") as d:
-        res = fly(sc, "paper", Path(d), duration, sc.rate, False, Ports(plant, gcs, api),
+        res = fly(sc, "paper", Path(d), duration, rate, False, Ports(plant, gcs, api),
                   cpu=lockstep_cpu(0))  # as gcs sitl flies it
-    dt_us = int(round(1e6 / sc.rate))
+    dt_us = int(round(1e6 / rate))
     steps = duration * 1e6 / dt_us  # frames of simulated time flown
     return steps / res["wall"], duration / res["wall"]
 
@@ -255,7 +258,7 @@ def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
     ground-station clients streaming at 50 Hz; the firmware's period error and overruns.
 
     Returns p50, p99, max [us], overruns, and (not in the JSON) steps, the ATTITUDE rate
-    received on each link [Hz].
+    received on each link [Hz] and the firmware's CPU use while flying (fraction of one CPU).
     """
     from fcu import streams
     from groundstation.client import ClientError, VehicleClient
@@ -310,6 +313,7 @@ def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
             for r in readers:
                 r.start()
             t0 = time.monotonic()
+            cpu0 = _cpu_seconds(fcu.proc.pid)
             while time.monotonic() - t0 < seconds:
                 alive()
                 for r in readers:
@@ -318,6 +322,7 @@ def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
                 time.sleep(0.1)
             counts = [Counter(r.counts) for r in readers]
             span = time.monotonic() - t0
+            cpu = (_cpu_seconds(fcu.proc.pid) - cpu0) / span
             alive()
             os.killpg(fcu.proc.pid, signal.SIGTERM)  # still flying: its exit line is the result
             try:
@@ -342,7 +347,14 @@ def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
         raise RuntimeError(f"the firmware ran no control step at {rate:g} Hz: {line!r}")
     return {"p50": int(m.group(2)), "p99": int(m.group(3)), "max": int(m.group(4)),
             "overruns": int(m.group(1)), "steps": n_steps,
-            "rx_hz": [c["ATTITUDE"] / span for c in counts]}
+            "rx_hz": [c["ATTITUDE"] / span for c in counts], "cpu": cpu}
+
+
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU time of process ``pid`` so far [s] (Linux /proc)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 # -- the whole bench -------------------------------------------------------------------------
@@ -432,6 +444,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from groundstation.client import ClientError
     from groundstation.sitl import ProcessDied
 
+    if args.scaling:
+        from groundstation.scaling import run_scaling
+
+        try:
+            return run_scaling(Path(args.out), args.quick)
+        except (ClientError, ProcessDied, RuntimeError, OSError) as e:
+            print(f"gcs: error: bench --scaling: {e}", file=sys.stderr)
+            return 1
     plan = QUICK if args.quick else FULL
     t0 = time.perf_counter()
     try:
@@ -455,6 +475,12 @@ def add_parser(sub) -> None:
     bp.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     bp.add_argument("--quick", action="store_true",
                     help="short runs (20 s simulate and flights, 10 s per real-time rate)")
+    bp.add_argument("--scaling", action="store_true",
+                    help="instead: sweep the control rate (100-2000 Hz) and the number of "
+                         "vehicles (1-8); writes scaling.md, .png and .json into --out")
+    bp.add_argument("--out", default="out/scaling", metavar="DIR",
+                    help="--scaling: output directory (default out/scaling; the committed "
+                         "figures are docs/scaling.*)")
     bp.set_defaults(func=cmd_bench)
 
 
