@@ -1,0 +1,52 @@
+"""gcs bench: the figures have the issue's exact JSON shape, measured on the real stack with
+tiny run lengths; the scaling report's tables and plot are written from measured points."""
+
+from __future__ import annotations
+
+import json
+import os
+
+from groundstation import bench, scaling
+from tests.conftest import run_gcs
+
+
+def test_bench_json_has_exactly_the_issue_keys(tmp_path):
+    tiny = bench.Plan(simulate_s=1.0, repeats=1, pingpong_s=0.3, flight_s=2.0, realtime_s=1.5)
+    doc, detail = bench.run(tiny)
+    assert set(doc) == {"control_step_us", "simulate_rtf", "udp_pingpong_steps_per_s",
+                        "lockstep_steps_per_s", "lockstep_vs_pingpong", "sitl_rtf",
+                        "realtime_jitter_us"}
+    assert set(doc["control_step_us"]) == {"median", "p99"}
+    assert set(doc["realtime_jitter_us"]) == {"250", "500", "1000"}
+    for j in doc["realtime_jitter_us"].values():
+        assert set(j) == {"p50", "p99", "max", "overruns"}
+        assert all(isinstance(v, (int, float)) and v >= 0 for v in j.values())
+    assert 0 < doc["lockstep_vs_pingpong"] < 1  # the stack cannot beat a bare round trip
+    assert doc["sitl_rtf"] > 0 and doc["lockstep_steps_per_s"] > 0
+    assert abs(doc["lockstep_steps_per_s"] / 500.0 - doc["sitl_rtf"]) < 1e-6 * doc["sitl_rtf"]
+    assert 0.0 < detail["rt500"]["cpu"] < 2.0  # the firmware's share of a CPU while flying
+    json.dumps(doc)  # plain numbers only
+
+
+def test_bench_bad_option_is_one_clear_error():
+    r = run_gcs("bench", "--no-such-option")
+    assert r.returncode == 2 and "--no-such-option" in r.stderr
+
+
+def test_scaling_report_from_measured_points(tmp_path):
+    """One real lockstep point and one real vehicle point, written as the report writes them."""
+    plan = scaling.ScalingPlan(lockstep_steps=500, realtime_s=1.0, vehicle_s=1.0)
+    rates = scaling.rate_sweep(plan, rates=(250,))
+    vehicles = scaling.vehicle_sweep(plan, counts=(2,))
+    assert rates[0]["lockstep_steps_per_s"] > 0 and rates[0]["realtime"]["steps"] > 0
+    assert vehicles[0]["vehicles"] == 2 and len(vehicles[0]["rtf_each"]) == 2
+    md = scaling._markdown(rates, vehicles, plan, "gcs bench --scaling --out X", 1.0)
+    assert "| 250 |" in md and "| 2 |" in md and "gcs bench --scaling --out X" in md
+    scaling._plot(rates, vehicles, tmp_path / "s.png")
+    assert (tmp_path / "s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cpu_seconds_of_this_process_grow():
+    a = bench._cpu_seconds(os.getpid())
+    sum(i * i for i in range(300000))
+    assert bench._cpu_seconds(os.getpid()) > a
