@@ -11,7 +11,8 @@ Figures (medians where a measurement is repeated; JSON keys in brackets):
 - [simulate_rtf] real-time factor of the paper scenario in one process at its default rate
   (``groundstation.simulate.run_closed_loop``);
 - [udp_pingpong_steps_per_s] round trips per second of a bare UDP ping-pong between two Python
-  processes on 127.0.0.1, the machine's bound for a lockstep step;
+  processes on 127.0.0.1, the machine's bound for a lockstep step: both on one CPU, as
+  ``gcs sitl`` pins a lockstep pair (an unpinned run is shown beside it);
 - [lockstep_steps_per_s] control steps per second of the full stack (fcu and sim-bridge
   processes, MAVLink, control, plant) in lockstep, counted from the maneuver's simulated time;
   [lockstep_vs_pingpong] its ratio to the ping-pong;
@@ -141,7 +142,9 @@ def simulate_rtf(duration: float, repeats: int) -> list[float]:
 
 
 # -- UDP ping-pong ---------------------------------------------------------------------------
-def _echo(port_q, stop_after: float) -> None:
+def _echo(port_q, stop_after: float, cpu: int | None = None) -> None:
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     port_q.put(s.getsockname()[1])
@@ -158,14 +161,20 @@ def _echo(port_q, stop_after: float) -> None:
         s.close()
 
 
-def udp_pingpong(seconds: float) -> float:
+def udp_pingpong(seconds: float, cpu: int | None = None) -> float:
     """Round trips per second between this process and an echo process (one 64-byte datagram
-    each way per round trip), over ``seconds`` of wall time after a warm-up."""
+    each way per round trip), over ``seconds`` of wall time after a warm-up. ``cpu``: both
+    processes on that CPU, as ``gcs sitl`` pins a lockstep pair (None: where the OS puts
+    them; on this machine that is bimodal, about 12,000 or 100,000 round trips/s, depending
+    on whether the two land on one CPU)."""
     ctx = mp.get_context("spawn")  # no fork of a process that may run threads
     q = ctx.Queue()
-    p = ctx.Process(target=_echo, args=(q, seconds + 30.0), daemon=True)
+    p = ctx.Process(target=_echo, args=(q, seconds + 30.0, cpu), daemon=True)
     p.start()
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    affinity = os.sched_getaffinity(0)
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
     try:
         port = q.get(timeout=30)
         s.connect(("127.0.0.1", port))
@@ -187,6 +196,7 @@ def udp_pingpong(seconds: float) -> float:
         s.send(b"stop")
         return rate
     finally:
+        os.sched_setaffinity(0, affinity)
         s.close()
         p.join(5)
         if p.is_alive():
@@ -368,9 +378,13 @@ def run(plan: Plan) -> tuple[dict, dict]:
     sim = simulate_rtf(plan.simulate_s, plan.repeats)
     detail["simulate_runs"] = sim
 
-    _log(f"UDP ping-pong: {plan.repeats} x {plan.pingpong_s:g} s")
-    pp = [udp_pingpong(plan.pingpong_s) for _ in range(plan.repeats)]
+    from groundstation.sitl import lockstep_cpu
+
+    _log(f"UDP ping-pong: {plan.repeats} x {plan.pingpong_s:g} s, both processes on one CPU "
+         "(as the lockstep pair), then once unpinned")
+    pp = [udp_pingpong(plan.pingpong_s, lockstep_cpu(0)) for _ in range(plan.repeats)]
     detail["pingpong_runs"] = pp
+    detail["pingpong_unpinned"] = udp_pingpong(plan.pingpong_s)
 
     flights = []
     for i in range(plan.repeats):
@@ -421,7 +435,8 @@ def print_table(doc: dict, detail: dict, wall: float) -> None:
     t.add_row("simulate_rtf", f"{doc['simulate_rtf']:.1f}x",
               f"{plan.simulate_s:g} s in process; {_runs(detail['simulate_runs'], '.1f')}")
     t.add_row("udp_pingpong_steps_per_s", f"{doc['udp_pingpong_steps_per_s']:.0f}",
-              _runs(detail["pingpong_runs"], ".0f"))
+              "one CPU; " + _runs(detail["pingpong_runs"], ".0f")
+              + f"; unpinned {detail['pingpong_unpinned']:.0f}")
     t.add_row("lockstep_steps_per_s", f"{doc['lockstep_steps_per_s']:.0f}",
               f"{plan.flight_s:g} s flights; {_runs(detail['lockstep_runs'], '.0f')}")
     t.add_row("lockstep_vs_pingpong", f"{doc['lockstep_vs_pingpong']:.3f}", "")

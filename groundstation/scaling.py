@@ -172,9 +172,12 @@ def _markdown(rates: list[dict], vehicles: list[dict], plan: ScalingPlan, comman
     cpu = [r["realtime"]["cpu"] for r in rates]
     lines += [
         "",
-        f"Lockstep: {min(us):.0f}-{max(us):.0f} µs per step over the whole range: the work per "
-        "step does not depend on the rate, so the wall time per simulated second grows "
-        "linearly with the rate and the real-time factor falls as 1/rate. Real time: the "
+        f"Lockstep: {min(us):.0f}-{max(us):.0f} µs per step over the whole range. The control "
+        "step, the plant step and the two datagrams cost the same at every rate; what the "
+        "ground station records costs per simulated second (`gcs sitl` asks for the telemetry "
+        "row every 20 ms of the firmware clock: one row per 2 steps at 100 Hz, per 40 at "
+        "2000 Hz), so a step is dearer at low rates. The wall time per simulated second grows "
+        "about linearly with the rate, and the real-time factor falls as 1/rate. Real time: the "
         f"firmware's CPU use grows from {100 * cpu[0]:.0f} % to {100 * cpu[-1]:.0f} % (the "
         "control step and the telemetry, plus polling awake for `--spin-us` before every "
         "tick); the period error is set by the machine's wake-up latency and by stalls of the "
