@@ -24,8 +24,9 @@ announced by STATUSTEXT "plant link lost: failsafe" and HEARTBEAT system_status
 MAV_STATE_CRITICAL, until states arrive again ("plant link back: continuing"). No message from any
 ground station for --gcs-timeout seconds (wall in real time, firmware clock = simulated time in
 lockstep) while a maneuver runs triggers --gcs-loss-action: continue, hold (pause: v_s ramps to
-zero, the vehicle holds on the path until MAV_CMD_DO_PAUSE_CONTINUE) or land (not modelled for
-this plant: holds, and says so).
+zero, the vehicle holds on the path until MAV_CMD_DO_PAUSE_CONTINUE) or land (as
+MAV_CMD_NAV_LAND: hold the path point and descend at LND_SPEED to LND_ALT, disarm on
+touchdown; fcu.firmware.FirmwareCore.land).
 
 Each maneuver is logged onboard (fcu.onboard_log) into --log-dir. On SIGTERM/SIGINT the firmware
 closes the log, prints one summary line on stderr and exits 0.
@@ -130,6 +131,8 @@ class Firmware:
         self.gcs_held = False  # the hold of the current loss paused the maneuver
         self._newest_usec = -1
         self._socks = [self.plant.sock] + [g.sock for g in self.gcs]
+        self._answer = b""  # lockstep: the actuator datagram of the last frame answered
+        self._answered_usec = -1  # ... and that frame's time_usec
         self.spin = DEFAULT_SPIN_US / 1e6  # real time: [s] before a tick spent polling, awake
         for w in self.params.warnings:
             print(f"fcu: {w}", file=sys.stderr)
@@ -305,6 +308,13 @@ class Firmware:
             self.statustext("paused: holding on the path" if pause else "continuing",
                             M.MAV_SEVERITY_INFO)
             return self._ack(link, addr, cmd, ok, msg)
+        if cmd == M.MAV_CMD_NAV_LAND:
+            reason = self.core.land()
+            if reason:
+                self.statustext(reason)
+                return self._ack(link, addr, cmd, denied, msg)
+            self.statustext(self._landing_text(), M.MAV_SEVERITY_INFO)
+            return self._ack(link, addr, cmd, ok, msg)
         if cmd == M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
             if _param_int(msg.param1) != 1:
                 self.statustext("only reboot (param1 = 1) is supported")
@@ -431,9 +441,17 @@ class Firmware:
         was_running = core.running
         u, tau = core.on_state(time_usec, meas)
         plant = self.plant
-        plant.send_bytes(wire.encode_actuators(
-            plant, time_usec if self.lockstep else self._fw_usec(), u, tau, core.armed,
-            core.running, self.lockstep))
+        if self.lockstep and time_usec == self._answered_usec:
+            # a duplicate (a resend, or a duplicated datagram): the very answer it had, even if
+            # the vehicle was armed or started since; answering it with the new flags would
+            # make the plant integrate this frame with the old output (docs/faults.md)
+            answer = self._answer
+        else:
+            answer = wire.encode_actuators(
+                plant, time_usec if self.lockstep else self._fw_usec(), u, tau, core.armed,
+                core.running, self.lockstep)
+            self._answer, self._answered_usec = answer, time_usec
+        plant.send_bytes(answer)
         if core.reached:
             self._mission_progress()
         if was_running and not core.running:
@@ -507,6 +525,7 @@ class Firmware:
             self.gcs_lost = False
             held, self.gcs_held = self.gcs_held, False
             self.statustext("ground station link back" + (
+                ": still landing" if self.core.descent is not None else
                 ": still holding, MAV_CMD_DO_PAUSE_CONTINUE continues" if held and
                 self.core.paused else ""), M.MAV_SEVERITY_NOTICE)
 
@@ -529,12 +548,21 @@ class Firmware:
         if action == "continue":
             self.statustext(f"ground station link lost: continuing the maneuver ({at})")
             return
+        if action == "land":
+            if core.descent is None and core.land() is None:
+                self.statustext(f"ground station link lost: {self._landing_text()} ({at})",
+                                M.MAV_SEVERITY_CRITICAL)
+            return
         if not core.paused:
             core.pause()
             self.gcs_held = True
-        self.statustext(f"ground station link lost: holding on the path ({at}" + (
-            "; landing is not modelled for this plant)" if action == "land" else ")"),
-            M.MAV_SEVERITY_CRITICAL)
+        self.statustext(f"ground station link lost: holding on the path ({at})",
+                        M.MAV_SEVERITY_CRITICAL)
+
+    def _landing_text(self) -> str:
+        v = self.core.values
+        return (f"landing: descending at {v['LND_SPEED']:g} m/s to LND_ALT = "
+                f"{v['LND_ALT']:g} m")
 
     # -- loops ----------------------------------------------------------------------------
     def run(self) -> None:

@@ -36,7 +36,7 @@ from fcu.control import (
     initial_state,
 )
 from fcu.control.outer_loop import SAT_ASIN, SAT_FZ, SAT_KHAT, SAT_THETA, SAT_THRUST, SAT_TILT
-from fcu.control.profiles import SpeedScale
+from fcu.control.profiles import Descent, SpeedScale
 
 ZERO_TAU = (0.0, 0.0, 0.0)
 LATE_WINDOW_US = 100_000  # a frame at most this much older than the last is late, not a reset
@@ -59,6 +59,9 @@ class FrameCounters:
     saturations: dict[str, int] = field(default_factory=lambda: {n: 0 for n in SAT_NAMES.values()})
 
 
+LAND_TOUCH_M = 0.02  # a landing has touched down within this of LND_ALT [m]
+
+
 class FirmwareCore:
     """Arm/start state machine and the control step, driven by plant frames."""
 
@@ -72,6 +75,8 @@ class FirmwareCore:
         self.paused = False
         self.mission = None  # fcu.mission.MissionPlan, flown instead of the PTH_ path if set
         self.flying_mission = None  # the plan of the running maneuver
+        self.descent: Descent | None = None  # a landing in progress
+        self.landed_at: float | None = None  # maneuver time [s] of the last touchdown
         self.next_wp = 0  # index of the next waypoint not yet reached
         self.reached: list[int] = []  # mission seqs reached since the caller last looked
         self.cfg: ControllerConfig = self._build_config()
@@ -99,6 +104,8 @@ class FirmwareCore:
         plan = self.flying_mission
         if plan is not None:
             cfg = replace(cfg, path=plan.path, speed=plan.speed)
+        if self.descent is not None:
+            cfg = replace(cfg, descent=self.descent)
         return replace(cfg, scale=self.scale) if self.scale is not None else cfg
 
     def path_verdict(self) -> str | None:
@@ -137,10 +144,27 @@ class FirmwareCore:
         self.paused = True
         return None
 
+    def land(self) -> str | None:
+        """Land: hold the path point (v_s ramps to zero over SPD_RAMP_T, as a pause) and lower
+        the reference from there at LND_SPEED [m/s] (fcu.control.profiles.Descent); on
+        touchdown (z <= LND_ALT + LAND_TOUCH_M) the maneuver ends and the vehicle disarms."""
+        if not self.running:
+            return "land refused: the maneuver is not running"
+        if self.descent is not None:
+            return "land refused: already landing"
+        if not self.paused:
+            self._ramp_to(0.0)
+            self.paused = True
+        self.descent = Descent(self.t, self.values["LND_SPEED"], self.values["SPD_RAMP_T"])
+        self.cfg = self._build_config()
+        return None
+
     def resume(self) -> str | None:
         """Bring v_s smoothly back over SPD_RAMP_T after a pause."""
         if not self.running:
             return "continue refused: the maneuver is not running"
+        if self.descent is not None:
+            return "continue refused: landing"
         if not self.paused:
             return "continue refused: not paused"
         self._ramp_to(1.0)
@@ -188,6 +212,9 @@ class FirmwareCore:
     def stop(self) -> None:
         """End the maneuver; outputs go to zero and the plant is held."""
         self.running = False
+        if self.descent is not None:
+            self.descent = None
+            self.cfg = self._build_config()
         self._start_pending = False
         self.paused = False
         self.frozen = False
@@ -283,6 +310,11 @@ class FirmwareCore:
             self.stop()
             return self.reply
         self.reply = (u, tau)
+        if self.descent is not None and m.r[2] <= self.values["LND_ALT"] + LAND_TOUCH_M:
+            self.landed_at = t
+            self.notify(f"landed at t = {t:.3f} s (z = {m.r[2]:.3f} m): disarmed")
+            self.disarm()
+            return self.reply
         plan = self.flying_mission
         if plan is not None and self.next_wp < len(plan.knots):
             reach = self.values["MIS_REACH"]

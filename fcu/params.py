@@ -136,6 +136,11 @@ def _core_rows() -> list[ParamDef]:
           "constant part of the speed profile"),
         P("SPD_RAMP_T", "s", 2.0, 0.0, 600.0, "speed.ramp_time",
           "time over which pause and continue (and a mission's start) ramp v_s"),
+        # Landing (the gcs-loss action "land", MAV_CMD_NAV_LAND)
+        P("LND_SPEED", "m/s", 0.5, 0.05, 5.0, "landing.speed",
+          "descent speed of the landing reference (reached over SPD_RAMP_T)"),
+        P("LND_ALT", "m", 0.0, -1e4, 1e4, "landing.ground_z",
+          "local z (ENU, up) of the ground: landed (and disarmed) at or below LND_ALT + 0.02"),
         # Waypoint missions (fcu.mission)
         P("MIS_SPEED", "m/s", 0.5, 0.01, 50.0, "mission.speed",
           "speed along a mission's path where no DO_CHANGE_SPEED item sets one"),

@@ -14,6 +14,7 @@ Sections:
   [path]       min_drho check_span, and [path.x|y|z] const, terms = [{f, a, b, c}, ...]
   [speed]      mode ("rate" | "speed") amp omega phase bias
   [yaw]        amp omega phase bias
+  [landing]    speed ground_z (the gcs-loss action "land" and MAV_CMD_NAV_LAND)
   [mission]    speed speed_max blend end_ramp reach, and waypoints = [{x, y, z, speed}, ...]
                (ENU metres; speed [m/s], optional, from that waypoint on): fly a waypoint
                spline (uploaded with the mission protocol) instead of the [path] terms
@@ -30,10 +31,10 @@ from pathlib import Path as FsPath
 from typing import Any
 
 from fcu import params as ptable
-from sim_bridge.plant import PlantParams, State, make_state
+from sim_bridge.plant import GROUND_Z, PlantParams, State, make_state
 
 TOP_KEYS = {"name", "description", "vehicle", "initial", "controller", "limits", "path", "speed",
-            "yaw", "mission", "run"}
+            "yaw", "landing", "mission", "run"}
 
 
 class ScenarioError(ValueError):
@@ -176,6 +177,9 @@ def parse_scenario(doc: dict, source: str) -> Scenario:
     initial = make_state(_vec3(source, "initial.r", ini.get("r", z)),
                          _vec3(source, "initial.v", ini.get("v", z)), eta,
                          _vec3(source, "initial.omega", ini.get("omega", z)))
+    if initial[2] < GROUND_Z:
+        raise ScenarioError(source, "initial.r[2]", f"the vehicle must start on or above the "
+                            f"ground plane z = {GROUND_Z:g} m (ENU, up), got {initial[2]:g}")
 
     values: dict[str, float] = {}
 
@@ -189,7 +193,7 @@ def parse_scenario(doc: dict, source: str) -> Scenario:
             raise ScenarioError(source, key, reason)
         values[p.name] = xv
 
-    for section in ("controller", "limits", "yaw"):
+    for section in ("controller", "limits", "yaw", "landing"):
         t = _table(source, doc, section, _section_keys(section))
         for k, x in t.items():
             if isinstance(x, list):

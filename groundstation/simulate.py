@@ -15,7 +15,7 @@ from collections.abc import Callable
 from fcu.control import Measurement
 from fcu.firmware import FirmwareCore
 from groundstation.scenario import Scenario
-from sim_bridge.plant import rk4_step
+from sim_bridge.plant import ground_contact, rk4_step
 
 Row = tuple[float, ...]
 
@@ -49,7 +49,7 @@ def run_closed_loop(sc: Scenario, duration: float, rate: float, substeps: int = 
             break
         if k == n:
             break
-        s = rk4_step(s, u, tau, sc.plant, dt, substeps)
+        s = ground_contact(rk4_step(s, u, tau, sc.plant, dt, substeps))
         if progress is not None and k % every == 0:
             progress(k, n)
     if progress is not None:

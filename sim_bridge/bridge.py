@@ -76,7 +76,7 @@ from fcu.wire import (
     decode_actuators,
     encode_odometry,
 )
-from sim_bridge.plant import PlantParams, State, rk4_step
+from sim_bridge.plant import PlantParams, State, ground_contact, rk4_step
 
 LOCKSTEP_MODE = "lockstep"
 REALTIME_MODE = "realtime"
@@ -495,7 +495,8 @@ class Bridge:
             now = time.monotonic()
         u, tau, armed, auto = self._reply
         if armed and auto:
-            self.state = rk4_step(self.state, u, tau, self.params, self.dt, self.substeps)
+            self.state = ground_contact(rk4_step(self.state, u, tau, self.params, self.dt,
+                                                 self.substeps))
             self._idle_next = now
         else:
             # On the stand nothing moves: pace the frames at real time instead of spinning
@@ -545,7 +546,8 @@ class Bridge:
                 self._check_silence(now)
             u, tau, armed, auto = self.command
             if armed and auto:
-                self.state = rk4_step(self.state, u, tau, self.params, dt, self.substeps)
+                self.state = ground_contact(rk4_step(self.state, u, tau, self.params, dt,
+                                                     self.substeps))
             self.k += 1
             self.stats.frames += 1
             self._send_frame(now)

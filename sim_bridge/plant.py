@@ -8,6 +8,11 @@ World frame ENU (z up), body FLU, SI units, radians. The state is a flat 12-tupl
 fixed-step integrator here and scipy's solve_ivp in the continuous reference. The inputs
 (u [N], tau [N m]) are held constant over a step (zero-order hold); a step may be split into
 ``substeps`` RK4 sub-steps.
+
+The ground: the plane z = GROUND_Z under the vehicle (``ground_contact``, applied after every
+integration step by the bridge and by ``gcs simulate``). A landing-gear model without bounce:
+a vehicle that reaches it moving down stops there, level, keeping its heading, and stays until
+its thrust lifts it. Nothing flies that low in the built-in scenarios.
 """
 
 from __future__ import annotations
@@ -16,6 +21,8 @@ import math
 from dataclasses import dataclass
 
 State = tuple[float, ...]  # 12 floats, see module docstring
+
+GROUND_Z = 0.0  # [m] the ground plane z = 0 (ENU, up): the local origin is on the ground
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,3 +84,13 @@ def rk4_step(s: State, u: float, tau: tuple[float, float, float], P: PlantParams
         s = tuple([x + h6 * (a + 2.0 * b + 2.0 * c + d)
                    for x, a, b, c, d in zip(s, k1, k2, k3, k4)])
     return s
+
+
+def ground_contact(s: State, z_ground: float = GROUND_Z) -> State:
+    """The state after meeting the ground plane z = ``z_ground`` [m] (ENU): below it, or on it
+    and moving down, the vehicle is put on it at rest and level, keeping x, y and its heading;
+    otherwise ``s`` itself (the same object: the flight above the ground is untouched)."""
+    z, vz = s[2], s[5]
+    if z > z_ground or (z == z_ground and vz >= 0.0):
+        return s
+    return (s[0], s[1], float(z_ground), 0.0, 0.0, 0.0, 0.0, 0.0, s[8], 0.0, 0.0, 0.0)

@@ -494,3 +494,48 @@ def test_realtime_gcs_loss_continue_keeps_flying(tmp_path):
     rows_for(c, 0.3)
     assert "ground station link back" in c.statustexts
     next(run, None)
+
+
+def test_a_resent_frame_gets_the_answer_it_had_even_after_arming(tmp_path):
+    """Lockstep: the firmware answers frame k disarmed, the answer is lost, the vehicle is
+    armed and started, the bridge resends frame k: the firmware must answer it exactly as
+    before (disarmed), or the plant would integrate frame k with the old zero output and the
+    maneuver would start from a fallen state (seen as a rare hash change of a lossy flight)."""
+    plant = UdpLink(bind=("127.0.0.1", 0))
+    try:
+        fw = start_fw(tmp_path / "fw", plant.address[1])
+        try:
+            state = (0.0, 0.0, 0.5) + (0.0,) * 9
+
+            def frame(k: int) -> bytes:
+                plant.send_bytes(wire.encode_odometry(plant, k * 2000, state), fw_addr)
+                end = time.monotonic() + 5.0
+                while time.monotonic() < end:
+                    for data, _ in plant.recv_datagrams():
+                        got = wire.decode_actuators(plant, data)
+                        if got is not None and got[0] == k * 2000:
+                            return data
+                    time.sleep(0.001)
+                pytest.fail(f"no answer to frame {k}")
+
+            end = time.monotonic() + 5.0  # the firmware's HEARTBEAT gives its plant address
+            fw_addr = None
+            while fw_addr is None and time.monotonic() < end:
+                for _, addr in plant.recv(0.0):
+                    fw_addr = addr
+                time.sleep(0.01)
+            assert fw_addr is not None
+            for k in range(3):
+                frame(k)
+            first = frame(3)
+            assert not wire.decode_actuators(plant, first)[2][2]  # disarmed
+            with fw.client() as c:
+                assert c.arm() == 0 and c.start() == 0
+            again = frame(3)  # the resend: the same answer, byte for byte
+            assert again == first
+            nxt = wire.decode_actuators(plant, frame(4))[2]
+            assert nxt[2] and nxt[3]  # the next new frame: armed and flying
+        finally:
+            stop(fw.proc)
+    finally:
+        plant.close()

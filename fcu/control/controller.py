@@ -40,7 +40,7 @@ from fcu.control.outer_loop import (
     w_s_rate,
 )
 from fcu.control.path import Path, Vec3
-from fcu.control.profiles import SpeedProfile, SpeedScale, YawReference, yaw_eval
+from fcu.control.profiles import Descent, SpeedProfile, SpeedScale, YawReference, yaw_eval
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 
@@ -81,6 +81,7 @@ class ControllerConfig:
     J: Vec3 = (0.005, 0.005, 0.005)
     g: float = 9.8
     scale: SpeedScale | None = None  # pause/continue and start ramps; None = always 1
+    descent: Descent | None = None  # a landing lowers r_d by dz(t); None = no landing
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,6 +138,9 @@ def evaluate(cfg: ControllerConfig, st: ControllerState, m: Measurement, t: floa
     G = cfg.gains
     lim = cfg.limits
     rd, rd1, rd2 = cfg.path.eval(st.rho)
+    if cfg.descent is not None:  # landing: the held path point, lowered; the descent rate is
+        dz, _ = cfg.descent.eval(t)  # not fed forward (the vehicle trails the reference a little)
+        rd = (rd[0], rd[1], rd[2] - dz)
     vs, vs_rho, vs_t = cfg.speed.eval(st.rho, rd1, rd2, t)
     if cfg.scale is not None:
         k, kdot = cfg.scale.eval(t)
