@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import random
 import socket
-import struct
 import sys
 import time
 
 from pymavlink.dialects.v20 import common as M
+
+from tests.test_fuzz import garbage
 
 
 def datagrams(seed: int = 1) -> list[bytes]:
@@ -36,16 +37,8 @@ def datagrams(seed: int = 1) -> list[bytes]:
     for _ in range(20):
         for msg in valid:
             good = msg.pack(mav)
-            bad_crc = bytearray(good)
-            bad_crc[-1] ^= 0xFF
-            wrong_len = bytearray(good)
-            wrong_len[1] = (wrong_len[1] + 7) & 0xFF
-            unknown = bytearray(good)
-            unknown[7:10] = b"\xfe\xff\x00"
-            v1 = struct.pack("<BBBBBB", 0xFE, 9, 0, 255, 0, 0) + bytes(9) + b"\x00\x00"
-            out += [good, bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 280))),
-                    good, good[:rng.randint(1, len(good) - 1)], good, bytes(bad_crc), good,
-                    bytes(wrong_len), good, bytes(unknown), good, v1]
+            for bad in garbage(rng, good):  # every hostile datagram follows a valid one
+                out += [good, bad]
     return out
 
 
