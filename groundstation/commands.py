@@ -344,6 +344,16 @@ def cmd_start(args: argparse.Namespace) -> int:
         return _report("start", result, client.last_reason)
 
 
+def cmd_land(args: argparse.Namespace) -> int:
+    """``gcs land``: MAV_CMD_NAV_LAND (hold the path point, descend at LND_SPEED, disarm on
+    touchdown)."""
+    from pymavlink.dialects.v20 import common as M
+
+    with _connect(args) as client:
+        result = client.command(M.MAV_CMD_NAV_LAND, timeout=_per_try(args))
+        return _report("land", result, client.last_reason)
+
+
 # -- record ---------------------------------------------------------------------------------
 def maneuver_row(msg: Any, width: int) -> tuple[float, ...] | None:
     """The telemetry row a DEBUG_FLOAT_ARRAY "maneuver" carries (float32 values as floats)."""
@@ -649,6 +659,8 @@ def add_parsers(sub: Any) -> None:
     for name, func, text in (("arm", cmd_arm, "arm the vehicle"),
                              ("disarm", cmd_disarm, "disarm (ends a running maneuver)"),
                              ("start", cmd_start, "start the maneuver (MAV_CMD_MISSION_START)"),
+                             ("land", cmd_land, "land: descend at LND_SPEED and disarm on "
+                              "touchdown (MAV_CMD_NAV_LAND)"),
                              ("stop", cmd_disarm, "stop the maneuver (= disarm)")):
         p = sub.add_parser(name, parents=[common], help=text)
         p.set_defaults(func=func)

@@ -130,10 +130,12 @@ def test_silent_ground_station_with_land_action_lands_the_vehicle(tmp_path):
 
 def test_nav_land_command_lands_the_vehicle(tmp_path):
     with stack(tmp_path, ("paper",)) as (fw, _), fw.client() as c:
-        assert c.command(M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_DENIED  # nothing is flying
+        r = fw.gcs("land")  # gcs land: MAV_CMD_NAV_LAND; nothing is flying
+        assert r.returncode != 0 and "not running" in r.stdout + r.stderr, r
         assert c.arm() == 0 and c.start() == 0
         time.sleep(0.5)
-        assert c.command(M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED
+        r = fw.gcs("land")
+        assert r.returncode == 0, r.stdout + r.stderr
         texts = _until_landed(c)
         assert any(t.startswith("landing: descending") for t in texts), texts
         assert any(t.startswith("landed at t = ") for t in texts), texts
