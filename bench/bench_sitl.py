@@ -5,7 +5,8 @@
 A thin wrapper around groundstation.bench (``gcs bench`` measures these and everything else):
 
 - udp_pingpong_steps_per_s: a bare UDP ping-pong between two Python processes on 127.0.0.1
-  (one small datagram each way per step), the machine's bound for a lockstep step;
+  (one small datagram each way per step), both on one CPU as ``gcs sitl`` pins a lockstep
+  pair: the machine's bound for a lockstep step;
 - lockstep_steps_per_s: the full stack (fcu and sim-bridge processes, MAVLink, control, plant)
   flying the paper scenario in lockstep, counted from the maneuver's simulated time, and its
   ratio to the ping-pong;
@@ -19,6 +20,7 @@ import argparse
 import statistics
 
 from groundstation.bench import sitl_flight, udp_pingpong
+from groundstation.sitl import lockstep_cpu
 
 
 def main() -> None:
@@ -27,7 +29,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=200.0, help="simulated seconds per flight")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
-    pp = [udp_pingpong(args.seconds) for _ in range(args.repeats)]
+    pp = [udp_pingpong(args.seconds, lockstep_cpu(0)) for _ in range(args.repeats)]
     flights = [sitl_flight(args.duration) for _ in range(args.repeats)]
     steps = [f[0] for f in flights]
     rtf = [f[1] for f in flights]
