@@ -1,5 +1,5 @@
 """``fcu``: the firmware process. Sockets, clocks, scheduling; the math lives in fcu.control and
-the step in fcu.firmware.
+the step in fcu.modules.core.
 
     fcu [--mode lockstep|realtime] [--rate HZ] [--plant HOST:PORT] [--bind ADDR]
         [--gcs-port 14550] [--api-port 14540] [--sysid 1] [--params FILE] [--log-dir DIR]
@@ -10,7 +10,8 @@ Links (all UDP, MAVLink 2, common dialect):
   plant   sends HEARTBEAT (1 Hz wall) to the bridge at --plant; receives ODOMETRY, answers each
           with one HIL_ACTUATOR_CONTROLS (lockstep) or sends one per tick (real-time).
   gcs/api bound to --gcs-port and --api-port, each answering whoever talks to it: HEARTBEAT
-          1 Hz, telemetry streams (fcu.streams), the parameter protocol (fcu.param_server),
+          1 Hz, telemetry streams (fcu.modules.gcs.streams), the parameter protocol
+          (fcu.modules.gcs.param_server),
           COMMAND_LONG (arm/disarm, mission start, set message interval, request message).
 
 Lockstep: the plant owns time; the firmware's clock is the time_usec of the last state, and it
@@ -19,16 +20,16 @@ that uses the newest state and counts overruns and period jitter.
 
 Link failsafes (docs/faults.md): no state from the plant for --plant-timeout seconds (wall)
 drops the SYS_STATUS health bits; in real time, while a maneuver runs, it also enters the
-failsafe of fcu.firmware (controller and maneuver clock frozen, hover thrust, zero torque),
+failsafe of fcu.modules.core (controller and maneuver clock frozen, hover thrust, zero torque),
 announced by STATUSTEXT "plant link lost: failsafe" and HEARTBEAT system_status
 MAV_STATE_CRITICAL, until states arrive again ("plant link back: continuing"). No message from any
 ground station for --gcs-timeout seconds (wall in real time, firmware clock = simulated time in
 lockstep) while a maneuver runs triggers --gcs-loss-action: continue, hold (pause: v_s ramps to
 zero, the vehicle holds on the path until MAV_CMD_DO_PAUSE_CONTINUE) or land (as
 MAV_CMD_NAV_LAND: hold the path point and descend at LND_SPEED to LND_ALT, disarm on
-touchdown; fcu.firmware.FirmwareCore.land).
+touchdown; fcu.modules.core.FirmwareCore.land).
 
-Each maneuver is logged onboard (fcu.onboard_log) into --log-dir. On SIGTERM/SIGINT the firmware
+Each maneuver is logged onboard (fcu.modules.logger) into --log-dir. On SIGTERM/SIGINT the firmware
 closes the log, prints one summary line on stderr and exits 0.
 """
 
@@ -46,15 +47,16 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fcu import streams, wire
-from fcu.argtypes import bounded, hostport
-from fcu.firmware import LATE_WINDOW_US, FirmwareCore
-from fcu.mavlink_link import Addr, UdpLink
-from fcu.mission import build_plan
-from fcu.mission_server import MissionServer
-from fcu.onboard_log import LogWriter
-from fcu.param_server import ParamServer, statustext_messages
-from fcu.scheduling import add_scheduling_options, apply_scheduling
+from fcu.mavlink import plant_messages as wire
+from fcu.mavlink.link import Addr, UdpLink
+from fcu.modules.core import LATE_WINDOW_US, FirmwareCore
+from fcu.modules.gcs import streams
+from fcu.modules.gcs.mission_server import MissionServer
+from fcu.modules.gcs.param_server import ParamServer, statustext_messages
+from fcu.modules.logger import LogWriter
+from fcu.modules.navigator.mission import build_plan
+from fcu.platform.argtypes import bounded, hostport
+from fcu.platform.scheduling import add_scheduling_options, apply_scheduling
 
 M = mavlink
 PEER_TIMEOUT_S = 10.0  # a ground station that says nothing for this long stops getting telemetry
@@ -745,7 +747,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     key = None
     if args.signing_key is not None:
-        from fcu.signing import key_file_warning, load_key
+        from fcu.mavlink.signing import key_file_warning, load_key
 
         try:
             key = load_key(args.signing_key)

@@ -141,7 +141,7 @@ def _core_rows() -> list[ParamDef]:
           "descent speed of the landing reference (reached over SPD_RAMP_T)"),
         P("LND_ALT", "m", 0.0, -1e4, 1e4, "landing.ground_z",
           "local z (ENU, up) of the ground: landed (and disarmed) at or below LND_ALT + 0.02"),
-        # Waypoint missions (fcu.mission)
+        # Waypoint missions (fcu.modules.navigator.mission)
         P("MIS_SPEED", "m/s", 0.5, 0.01, 50.0, "mission.speed",
           "speed along a mission's path where no DO_CHANGE_SPEED item sets one"),
         P("MIS_SPEED_MAX", "m/s", 5.0, 0.01, 50.0, "mission.speed_max",
@@ -252,7 +252,7 @@ def markdown_table() -> str:
 def controller_config(values: dict[str, float]):
     """Build a ControllerConfig from ``{name: value}``; missing names take their defaults."""
     from fcu.control import ControllerConfig, Gains, Limits, SpeedProfile, YawReference
-    from fcu.control.path import Axis, Path, Term
+    from fcu.reference.path import Axis, Path, Term
 
     v = defaults()
     v.update(values)
@@ -286,7 +286,7 @@ def controller_config(values: dict[str, float]):
 def path_problem(values: dict[str, float]) -> str | None:
     """Assumption 1 check: a reason if |r_d^rho| can fall below PTH_MIN_DRHO where v_s divides
     by it (speed mode), over rho in [rho0 - PTH_CHK_SPAN, rho0 + PTH_CHK_SPAN]; else None."""
-    from fcu.control.path import min_tangent_norm
+    from fcu.reference.path import min_tangent_norm
 
     v = defaults()
     v.update(values)
@@ -302,12 +302,12 @@ def path_problem(values: dict[str, float]) -> str | None:
 
 
 def path_flyability(values: dict[str, float]) -> str | None:
-    """Flyability of the PTH_ path with the SPD_ profile (fcu.control.flyability): a reason if
+    """Flyability of the PTH_ path with the SPD_ profile (fcu.reference.flyability): a reason if
     its feed-forward demand over rho in [MAN_RHO0 - PTH_CHK_SPAN, MAN_RHO0 + PTH_CHK_SPAN] and
     one period of the speed profile needs more tilt than LIM_TILT, more thrust than LIM_THR_MAX
     (mass 1/MAN_KHAT0) or mu_dz + g below LIM_FZ_MIN; else None. Call after ``path_problem``
     (Assumption 1) has passed."""
-    from fcu.control.flyability import flyability_problem
+    from fcu.reference.flyability import flyability_problem
 
     v = defaults()
     v.update(values)

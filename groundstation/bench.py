@@ -9,7 +9,7 @@ Figures (medians where a measurement is repeated; JSON keys in brackets):
   the paper scenario's closed loop (the states the plant really produces, the controller state
   that goes with them);
 - [simulate_rtf] real-time factor of the paper scenario in one process at its default rate
-  (``groundstation.simulate.run_closed_loop``);
+  (``groundstation.analysis.simulate.run_closed_loop``);
 - [udp_pingpong_steps_per_s] round trips per second of a bare UDP ping-pong between two Python
   processes on 127.0.0.1, the machine's bound for a lockstep step: both on one CPU, as
   ``gcs sitl`` pins a lockstep pair (an unpinned run is shown beside it);
@@ -102,9 +102,9 @@ def control_step_us(duration: float) -> dict[str, float]:
     plant integrated with the held command); only the step call is inside the clock.
     """
     from fcu.control import Measurement, initial_state, step
-    from fcu.firmware import FirmwareCore
-    from groundstation.scenario import load_scenario
+    from fcu.modules.core import FirmwareCore
     from sim_bridge.plant import rk4_step
+    from sim_bridge.scenario import load_scenario
 
     sc = load_scenario("paper")
     core = FirmwareCore(sc.params, sc.rate)
@@ -129,8 +129,8 @@ def control_step_us(duration: float) -> dict[str, float]:
 
 def simulate_rtf(duration: float, repeats: int) -> list[float]:
     """Real-time factors of ``repeats`` in-process runs of the paper at its default rate."""
-    from groundstation.scenario import load_scenario
-    from groundstation.simulate import run_closed_loop
+    from groundstation.analysis.simulate import run_closed_loop
+    from sim_bridge.scenario import load_scenario
 
     sc = load_scenario("paper")
     out = []
@@ -209,8 +209,8 @@ def sitl_flight(duration: float, rate: float | None = None) -> tuple[float, floa
     """Fly ``gcs sitl paper`` in lockstep at ``rate`` [Hz] (default: the scenario's) for
     ``duration`` simulated s on free ports; return (control steps per second, real-time
     factor) of the flight phase."""
-    from groundstation.scenario import load_scenario
     from groundstation.sitl import Ports, fly, lockstep_cpu
+    from sim_bridge.scenario import load_scenario
 
     sc = load_scenario("paper")
     rate = sc.rate if rate is None else rate
@@ -245,8 +245,8 @@ class _Reader(threading.Thread):
 
 def _upload_scenario(client, sc) -> None:
     """The scenario's parameters (those that differ) and mission, as ``fly`` uploads them."""
-    from groundstation.client import ClientError
-    from groundstation.mission_client import upload_mission
+    from groundstation.client.mission import upload_mission
+    from groundstation.client.vehicle import ClientError
     from groundstation.sitl import _same
 
     current = client.param_list()
@@ -270,10 +270,10 @@ def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
     Returns p50, p99, max [us], overruns, and (not in the JSON) steps, the ATTITUDE rate
     received on each link [Hz] and the firmware's CPU use while flying (fraction of one CPU).
     """
-    from fcu import streams
-    from groundstation.client import ClientError, VehicleClient
-    from groundstation.scenario import load_scenario
+    from fcu.modules.gcs import streams
+    from groundstation.client.vehicle import ClientError, VehicleClient
     from groundstation.sitl import ProcessDied, _spawn, stop_children, wait_for_vehicle
+    from sim_bridge.scenario import load_scenario
 
     sc = load_scenario("paper")
     plant, gcs, api = free_ports(3)
@@ -456,7 +456,7 @@ def print_table(doc: dict, detail: dict, wall: float) -> None:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from groundstation.client import ClientError
+    from groundstation.client.vehicle import ClientError
     from groundstation.sitl import ProcessDied
 
     if args.scaling:
@@ -477,7 +477,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     print_table(doc, detail, wall)
     if args.json:
-        from fcu.atomic import atomic_write_bytes
+        from fcu.platform.atomic import atomic_write_bytes
 
         atomic_write_bytes(Path(args.json), (json.dumps(doc, indent=2) + "\n").encode())
         _log(f"wrote {args.json}")

@@ -16,11 +16,11 @@ import sys
 import time
 from pathlib import Path
 
-from fcu.argtypes import int_range
-from fcu.argtypes import nonnegative as _nonnegative
-from fcu.argtypes import positive as _positive
-from groundstation.client import ClientError
-from groundstation.scenario import ScenarioError, builtin_names, load_scenario
+from fcu.platform.argtypes import int_range
+from fcu.platform.argtypes import nonnegative as _nonnegative
+from fcu.platform.argtypes import positive as _positive
+from groundstation.client.vehicle import ClientError
+from sim_bridge.scenario import ScenarioError, builtin_names, load_scenario
 
 EXIT_BAD_INPUT = 2
 
@@ -41,8 +41,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from groundstation.outputs import print_summary, write_outputs
-    from groundstation.simulate import run_closed_loop
+    from groundstation.analysis.outputs import print_summary, write_outputs
+    from groundstation.analysis.simulate import run_closed_loop
 
     sc = load_scenario(args.scenario)  # validates everything before anything is written
     duration = args.duration if args.duration is not None else sc.duration
@@ -81,7 +81,7 @@ def cmd_sitl(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from groundstation.outputs import print_summary, write_outputs
+    from groundstation.analysis.outputs import print_summary, write_outputs
     from groundstation.sitl import (
         MAX_VEHICLES,
         Cancelled,
@@ -193,7 +193,7 @@ def cmd_sitl(args: argparse.Namespace) -> int:
 def load_log(path: Path) -> dict[str, list[float]]:
     """Telemetry columns from a telemetry.csv, or from a .tlog's DEBUG_FLOAT_ARRAY "maneuver"
     rows (what gcs record and gcs sitl ask the firmware to stream). Raises UsageError."""
-    from groundstation import telemetry
+    from groundstation.analysis import telemetry
 
     if not path.exists():
         raise UsageError(f"{path}: no such file")
@@ -226,7 +226,7 @@ def load_log(path: Path) -> dict[str, list[float]]:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from groundstation import figures
+    from groundstation.analysis import figures
 
     path = Path(args.log)
     cols = load_log(path)

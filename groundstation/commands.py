@@ -20,7 +20,7 @@ with ``fcu --signing-key`` requires for parameter writes, commands and mission u
 file is bad input, exit 2).
 
 Errors: bad input raises ``groundstation.cli.UsageError`` (exit 2, nothing sent); a vehicle that
-does not answer raises ``groundstation.client.ClientError`` (exit 1); a refused parameter or
+does not answer raises ``groundstation.client.vehicle.ClientError`` (exit 1); a refused parameter or
 command is reported and the command returns 1.
 """
 
@@ -37,9 +37,9 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from fcu.argtypes import hostport, int_range, positive
-from fcu.atomic import atomic_copy
-from groundstation.client import (
+from fcu.platform.argtypes import hostport, int_range, positive
+from fcu.platform.atomic import atomic_copy
+from groundstation.client.vehicle import (
     DEFAULT_ADDR,
     ClientError,
     VehicleClient,
@@ -82,7 +82,7 @@ def signing_key_from(path: str | Path | None) -> bytes | None:
     naming it (never its content); a file others can read gets a warning on stderr."""
     if path is None:
         return None
-    from fcu.signing import key_file_warning, load_key
+    from fcu.mavlink.signing import key_file_warning, load_key
 
     try:
         key = load_key(path)
@@ -168,7 +168,7 @@ def set_many(client: VehicleClient, wanted: Mapping[str, float], current: Mappin
 # -- upload and param -----------------------------------------------------------------------
 def cmd_upload(args: argparse.Namespace) -> int:
     """``gcs upload SCENARIO``: make the vehicle's parameters the scenario's."""
-    from groundstation.scenario import load_scenario
+    from sim_bridge.scenario import load_scenario
 
     sc = load_scenario(args.scenario)  # ScenarioError (exit 2) before anything is sent
     wanted = {n: wire_value(n, v) for n, v in sc.params.items()}
@@ -176,7 +176,7 @@ def cmd_upload(args: argparse.Namespace) -> int:
         current = client.param_list(args.timeout)
         code = set_many(client, wanted, current, args, "uploaded")
         if code == 0:  # the mission needs the MIS_ parameters first
-            from groundstation.mission_client import clear_mission, upload_mission
+            from groundstation.client.mission import clear_mission, upload_mission
 
             if sc.waypoints:
                 items = sc.mission_items()
@@ -190,8 +190,8 @@ def cmd_upload(args: argparse.Namespace) -> int:
 
 def cmd_mission_upload(args: argparse.Namespace) -> int:
     """``gcs mission upload FILE``: send only the file's [mission] with the mission protocol."""
-    from groundstation.mission_client import upload_mission
-    from groundstation.scenario import load_scenario
+    from groundstation.client.mission import upload_mission
+    from sim_bridge.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
     if not sc.waypoints:
@@ -207,7 +207,7 @@ def cmd_mission_download(args: argparse.Namespace) -> int:
     """``gcs mission download``: read the vehicle's mission back and print it (ENU metres)."""
     from pymavlink.dialects.v20 import common as M
 
-    from groundstation.mission_client import download_mission
+    from groundstation.client.mission import download_mission
 
     with _connect(args) as client:
         items = download_mission(client)
@@ -226,7 +226,7 @@ def cmd_mission_download(args: argparse.Namespace) -> int:
 
 def cmd_mission_clear(args: argparse.Namespace) -> int:
     """``gcs mission clear``: remove the mission (the PTH_ path is flown again)."""
-    from groundstation.mission_client import clear_mission
+    from groundstation.client.mission import clear_mission
 
     with _connect(args) as client:
         clear_mission(client)
@@ -276,7 +276,7 @@ def cmd_param_set(args: argparse.Namespace) -> int:
 
 def cmd_param_save(args: argparse.Namespace) -> int:
     """``gcs param save FILE``: the vehicle's parameters in QGroundControl's format."""
-    from fcu.params_file import write_params
+    from fcu.mavlink.params_file import write_params
 
     path = Path(args.file)
     if path.is_dir():
@@ -293,8 +293,8 @@ def cmd_param_save(args: argparse.Namespace) -> int:
 
 def cmd_param_load(args: argparse.Namespace) -> int:
     """``gcs param load FILE``: set every parameter of a .params file that differs."""
+    from fcu.mavlink.params_file import read_params
     from fcu.params import BY_NAME
-    from fcu.params_file import read_params
 
     try:
         values = read_params(args.file)
@@ -378,7 +378,7 @@ def sorted_rows(rows: Iterable[tuple[float, ...]]) -> list[tuple[float, ...]]:
 
 def cmd_record(args: argparse.Namespace) -> int:
     """``gcs record --out DIR``: telemetry.csv and flight.tlog of what the vehicle streams."""
-    from groundstation import telemetry
+    from groundstation.analysis import telemetry
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():

@@ -117,7 +117,7 @@ def _free_blocks(n: int) -> tuple[int, int, int]:
 
 def vehicle_sweep(plan: ScalingPlan, counts=VEHICLES) -> list[dict]:
     """One ``gcs sitl --vehicles N`` run per count."""
-    from groundstation.scenario import load_scenario
+    from sim_bridge.scenario import load_scenario
 
     rate = load_scenario("paper").rate
     steps = plan.vehicle_s * rate
@@ -239,7 +239,7 @@ def _plot(rates: list[dict], vehicles: list[dict], path: Path) -> None:
     fig.tight_layout()
     import io
 
-    from fcu.atomic import atomic_write_bytes
+    from fcu.platform.atomic import atomic_write_bytes
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
@@ -249,7 +249,7 @@ def _plot(rates: list[dict], vehicles: list[dict], path: Path) -> None:
 
 def run_scaling(out: Path, quick: bool) -> int:
     """Both sweeps; writes DIR/scaling.md, .png, .json and prints the markdown."""
-    from fcu.atomic import atomic_write_bytes
+    from fcu.platform.atomic import atomic_write_bytes
 
     plan = QUICK if quick else FULL
     out.mkdir(parents=True, exist_ok=True)

@@ -36,11 +36,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from fcu.onboard_log import read_log
-from fcu.signing import load_key
-from groundstation.client import ClientError, VehicleClient
-from groundstation.mission_client import upload_mission
-from groundstation.scenario import Scenario
+from fcu.mavlink.signing import load_key
+from fcu.modules.logger import read_log
+from groundstation.client.mission import upload_mission
+from groundstation.client.vehicle import ClientError, VehicleClient
+from sim_bridge.scenario import Scenario
 
 MSG_DEBUG_FLOAT_ARRAY = 350
 
@@ -74,7 +74,7 @@ class StackOptions:
     (probabilities per datagram, ``delay_ms`` [ms], ``fault_seed``), the bridge's lockstep
     ``resend_timeout`` [s wall], and the firmware's failsafes (``plant_timeout`` [s wall],
     ``gcs_timeout`` [s; simulated in lockstep, 0 = off], ``gcs_loss_action``). The defaults
-    are the processes' own; values are validated by the command line (fcu.argtypes).
+    are the processes' own; values are validated by the command line (fcu.platform.argtypes).
     ``rt_priority``: SCHED_FIFO priority of both processes in real time (0 = normal)."""
 
     loss: float = 0.0

@@ -2,7 +2,8 @@
 
 Like PX4's SITL simulator (``simulator_mavlink``) and ArduPilot's JSON backend, the bridge holds
 the rigid-body model (2.1, sim_bridge.plant) and the vehicle's true parameters (the firmware
-never sees the mass), and exchanges one message pair per step with the firmware (fcu.wire):
+never sees the mass), and exchanges one message pair per step with the firmware
+(fcu.mavlink.plant_messages):
 
     plant -> firmware   ODOMETRY(time_usec, state)          every frame
     firmware -> plant   HIL_ACTUATOR_CONTROLS(time_usec, u, tau, mode, flags)
@@ -47,7 +48,8 @@ is reproducible given --fault-seed. Counted in the exit line (lost_tx, lost_rx, 
 the faults only cost time: a lost frame or reply is resent, a duplicate is answered by the
 firmware without a step, a late one is stale. See docs/faults.md.
 
-Frames: the state is the plant's ENU/FLU 12-tuple; the wire is NED/FRD (fcu.wire converts).
+Frames: the state is the plant's ENU/FLU 12-tuple; the wire is NED/FRD (fcu.mavlink.plant_messages
+converts).
 """
 
 from __future__ import annotations
@@ -65,10 +67,8 @@ from typing import TextIO
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fcu.argtypes import bounded, int_range, probability
-from fcu.mavlink_link import Addr, UdpLink
-from fcu.scheduling import add_scheduling_options, apply_scheduling
-from fcu.wire import (
+from fcu.mavlink.link import Addr, UdpLink
+from fcu.mavlink.plant_messages import (
     ACTUATORS_ID,
     LOCKSTEP,
     Command,
@@ -76,6 +76,8 @@ from fcu.wire import (
     decode_actuators,
     encode_odometry,
 )
+from fcu.platform.argtypes import bounded, int_range, probability
+from fcu.platform.scheduling import add_scheduling_options, apply_scheduling
 from sim_bridge.plant import PlantParams, State, ground_contact, rk4_step
 
 LOCKSTEP_MODE = "lockstep"
@@ -644,7 +646,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point (console script ``sim-bridge``); returns the exit code."""
-    from groundstation.scenario import ScenarioError, load_scenario
+    from sim_bridge.scenario import ScenarioError, load_scenario
 
     parser = build_parser()
     try:

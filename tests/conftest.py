@@ -23,4 +23,4 @@ def run_gcs(*args: str, timeout: float = 300.0,
 
 @pytest.fixture
 def paper_toml() -> str:
-    return (ROOT / "groundstation" / "scenarios" / "paper.toml").read_text()
+    return (ROOT / "sim_bridge" / "scenarios" / "paper.toml").read_text()

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from groundstation.client import VehicleClient
+from groundstation.client.vehicle import VehicleClient
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable

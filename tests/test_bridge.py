@@ -1,8 +1,9 @@
 """The plant bridge as a real process on real UDP: protocol, physics, robustness, CLI.
 
 Each test starts ``python -m sim_bridge.bridge`` and plays the firmware with a UdpLink: it sends
-HEARTBEAT, receives ODOMETRY and answers with HIL_ACTUATOR_CONTROLS (fcu.wire). Frames on the
-wire are NED/FRD; fcu.wire.measurement_from_odometry brings them back to ENU/FLU.
+HEARTBEAT, receives ODOMETRY and answers with HIL_ACTUATOR_CONTROLS (fcu.mavlink.plant_messages).
+Frames on the
+wire are NED/FRD; fcu.mavlink.plant_messages.measurement_from_odometry brings them back to ENU/FLU.
 """
 
 from __future__ import annotations
@@ -24,8 +25,8 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from fcu import wire
-from fcu.mavlink_link import UdpLink
+from fcu.mavlink import plant_messages as wire
+from fcu.mavlink.link import UdpLink
 from sim_bridge.bridge import Bridge
 from sim_bridge.plant import PlantParams, make_state
 
@@ -343,7 +344,7 @@ def test_signal_stops_cleanly_with_summary(sig: int, connected: bool) -> None:
 
 def test_bad_command_line_exits_2_with_one_line(tmp_path: Path) -> None:
     bad = tmp_path / "heavy.toml"
-    text = (ROOT / "groundstation" / "scenarios" / "paper.toml").read_text()
+    text = (ROOT / "sim_bridge" / "scenarios" / "paper.toml").read_text()
     bad.write_text(text.replace("m = 2.0", "m = -2.0", 1))
     cases = [
         (["--mass", "-1"], "--mass"),

@@ -8,8 +8,8 @@ import time
 
 from pymavlink.dialects.v20 import common as M
 
-from fcu.params_file import read_params, write_params
-from groundstation.client import VehicleClient, f32
+from fcu.mavlink.params_file import read_params, write_params
+from groundstation.client.vehicle import VehicleClient, f32
 from tests.stack import flying_stack
 
 DFA = M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY

@@ -11,9 +11,9 @@ import math
 import numpy as np
 import pytest
 
-from groundstation.reference import reference_trajectory
-from groundstation.scenario import load_scenario
-from groundstation.simulate import run_closed_loop
+from groundstation.analysis.reference import reference_trajectory
+from groundstation.analysis.simulate import run_closed_loop
+from sim_bridge.scenario import load_scenario
 
 
 def _max_err(sc, ref, rate, duration, every_s):

@@ -3,7 +3,8 @@
 * kill -9 mid-flight, restart on the same ``--params`` file: every parameter set before the
   kill is back, and the vehicle flies again.
 * kill -9 during a parameter save (held between the fsync of the temporary file and the rename
-  by the ``FCU_FAULT_SAVE_STALL`` hook of ``fcu.params_file.write_params``): the store is the
+  by the ``FCU_FAULT_SAVE_STALL`` hook of ``fcu.mavlink.params_file.write_params``): the store is
+  the
   previous file byte for byte, and the leftover temporary file does not confuse a restart.
 * kill -9 at random moments while parameters are set at full speed (no hook): the store is
   always one complete table the firmware held (the one before some PARAM_SET or after it),
@@ -24,15 +25,15 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 
 from fcu import params as P
-from fcu.param_server import int32_to_wire
-from fcu.params_file import (
+from fcu.mavlink.params_file import (
     FAULT_SAVE_STALL_ENV,
     MAV_PARAM_TYPE_INT32,
     MAV_PARAM_TYPE_REAL32,
     format_params,
     read_params,
 )
-from groundstation.client import VehicleClient, f32, wire_value
+from fcu.modules.gcs.param_server import int32_to_wire
+from groundstation.client.vehicle import VehicleClient, f32, wire_value
 from tests.stack import Fw, flying_stack, start_fw, stop
 
 STORE = "p.params"  # the file tests.stack.start_fw passes as --params
@@ -244,7 +245,7 @@ def test_kill9_at_random_while_saving_never_corrupts_the_store(tmp_path):
 
 def test_fault_hook_is_off_without_the_variable(tmp_path, monkeypatch):
     """The hook costs nothing when unset and ignores a value that is not a positive number."""
-    from fcu.params_file import _fault_save_stall, write_params
+    from fcu.mavlink.params_file import _fault_save_stall, write_params
 
     for v in ("", "0", "-1", "nan", "inf", "x"):
         monkeypatch.setenv(FAULT_SAVE_STALL_ENV, v)

@@ -1,4 +1,4 @@
-"""The flyability check of a parameter-defined path (fcu.control.flyability, fcu.params
+"""The flyability check of a parameter-defined path (fcu.reference.flyability, fcu.params
 .path_flyability): feed-forward tilt, thrust and f_z demand against the limits, checked against
 closed forms; applied by the start command (COMMAND_ACK DENIED with the reason) and by the
 scenario loader. The paper scenario and the square are accepted."""
@@ -14,11 +14,11 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as M
 
 from fcu import params as ptable
-from fcu.control.flyability import flyability_problem, worst_demand
-from fcu.control.path import Axis, Path, Term
-from fcu.control.profiles import SpeedProfile
-from fcu.firmware import FirmwareCore
-from groundstation.scenario import ScenarioError, load_scenario
+from fcu.modules.core import FirmwareCore
+from fcu.reference.flyability import flyability_problem, worst_demand
+from fcu.reference.path import Axis, Path, Term
+from fcu.reference.profiles import SpeedProfile
+from sim_bridge.scenario import ScenarioError, load_scenario
 from tests.stack import flying_stack
 
 G = 9.8

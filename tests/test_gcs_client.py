@@ -16,10 +16,10 @@ from pathlib import Path
 
 import pytest
 
+from fcu.mavlink.params_file import read_params, write_params
 from fcu.params import BY_NAME, PARAMS
-from fcu.params_file import read_params, write_params
-from groundstation import telemetry
-from groundstation.client import (
+from groundstation.analysis import telemetry
+from groundstation.client.vehicle import (
     ClientError,
     VehicleClient,
     decode_param_value,
@@ -202,7 +202,7 @@ def test_param_list_rerequests_missing_indices() -> None:
 
     from pymavlink.dialects.v20 import common as mavlink
 
-    from fcu.mavlink_link import UdpLink
+    from fcu.mavlink.link import UdpLink
 
     vehicle = UdpLink(("127.0.0.1", 0), sysid=1, compid=1)
     names = [f"P{i}" for i in range(30)]

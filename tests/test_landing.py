@@ -18,10 +18,10 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as M
 
 from fcu.control import Measurement
-from fcu.control.profiles import Descent
-from fcu.firmware import LAND_TOUCH_M, FirmwareCore
-from groundstation.scenario import ScenarioError, load_scenario
+from fcu.modules.core import LAND_TOUCH_M, FirmwareCore
+from fcu.reference.profiles import Descent
 from sim_bridge.plant import GROUND_Z, ground_contact, rk4_step
+from sim_bridge.scenario import ScenarioError, load_scenario
 from tests.test_link_faults import onboard_rows, stack
 
 val = st.floats(-50.0, 50.0, allow_nan=False)

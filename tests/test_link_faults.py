@@ -23,12 +23,12 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fcu import wire
 from fcu.control import Measurement
-from fcu.firmware import FirmwareCore
-from fcu.mavlink_link import UdpLink
-from fcu.onboard_log import read_log
-from groundstation.client import VehicleClient
+from fcu.mavlink import plant_messages as wire
+from fcu.mavlink.link import UdpLink
+from fcu.modules.core import FirmwareCore
+from fcu.modules.logger import read_log
+from groundstation.client.vehicle import VehicleClient
 from sim_bridge.bridge import Bridge, FaultInjector, FaultSpec, FaultStats
 from sim_bridge.plant import PlantParams, make_state
 from tests.stack import ROOT, Fw, env, free_port, start_bridge, start_fw, stop

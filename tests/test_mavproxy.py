@@ -49,11 +49,11 @@ from pymavlink import mavutil
 
 from fcu import params as P
 from fcu.frames import enu_to_geodetic
-from fcu.mission_server import MissionItem
-from fcu.param_server import f32, int32_to_wire, wire_to_int32
-from fcu.params_file import MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32, read_entries
-from groundstation.client import VehicleClient
-from groundstation.mission_client import download_mission
+from fcu.mavlink.params_file import MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32, read_entries
+from fcu.modules.gcs.mission_server import MissionItem
+from fcu.modules.gcs.param_server import f32, int32_to_wire, wire_to_int32
+from groundstation.client.mission import download_mission
+from groundstation.client.vehicle import VehicleClient
 
 ROOT = Path(__file__).resolve().parent.parent
 M = mavutil.mavlink
@@ -637,7 +637,8 @@ def test_mission_refused_keeps_old(mp, sitl, square, work):
     mp.expect(rf"^Loaded {len(rows)} waypoints from ", 5)
     mp.expect(r"^Got MISSION_ACK: TYPE_MISSION: INVALID$", 10, since=start)
     # a STATUSTEXT longer than 50 characters, sent in chunks and reassembled by MAVProxy
-    # (fcu.mission.build_plan's reason; its exact wording is not MAVProxy's business)
+    # (fcu.modules.navigator.mission.build_plan's reason; its exact wording is not MAVProxy's
+    # business)
     mp.expect(r"^AP: mission refused: the spline's tangent \|r_d\^rho\| falls to .* turn back "
               r"too sharply$", 5, since=start)
     assert not any(line.startswith("AP: mission: ") for line in mp.transcript[start:])

@@ -1,5 +1,7 @@
-"""Waypoint missions flown: fcu.mission.build_plan (items -> a checked spline plan or a refusal
-reason), the square scenario flown in one process (groundstation.simulate), through the real
+"""Waypoint missions flown: fcu.modules.navigator.mission.build_plan (items -> a checked spline
+plan or a refusal
+reason), the square scenario flown in one process (groundstation.analysis.simulate), through the
+real
 SITL stack (gcs sitl: progress messages in the tlog, telemetry equal to gcs simulate), and the
 mission commands against a running firmware (gcs upload / mission download|clear, a refused
 upload keeping the old mission, a flight reporting MISSION_ITEM_REACHED)."""
@@ -15,13 +17,13 @@ from pymavlink.dialects.v20 import common as M
 
 from fcu import params as ptable
 from fcu.frames import geodetic_to_enu
-from fcu.mission import MissionPlan, build_plan
-from fcu.mission_server import MissionItem
-from groundstation.client import ClientError
-from groundstation.mission_client import download_mission, upload_mission
-from groundstation.scenario import load_scenario
-from groundstation.simulate import run_closed_loop
-from groundstation.telemetry import COLUMNS, read_csv
+from fcu.modules.gcs.mission_server import MissionItem
+from fcu.modules.navigator.mission import MissionPlan, build_plan
+from groundstation.analysis.simulate import run_closed_loop
+from groundstation.analysis.telemetry import COLUMNS, read_csv
+from groundstation.client.mission import download_mission, upload_mission
+from groundstation.client.vehicle import ClientError
+from sim_bridge.scenario import load_scenario
 from tests.conftest import run_gcs
 from tests.stack import flying_stack, free_ports
 

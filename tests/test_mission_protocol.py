@@ -1,5 +1,6 @@
-"""The MAVLink mission protocol: the firmware side (fcu.mission_server) and the ground station
-side (groundstation.mission_client). Unit tests drive a MissionServer with a recording send()
+"""The MAVLink mission protocol: the firmware side (fcu.modules.gcs.mission_server) and the ground
+station
+side (groundstation.client.mission). Unit tests drive a MissionServer with a recording send()
 and a hand-held clock; end-to-end tests run it on a UdpLink pumped by a background thread and
 talk to it over real UDP on 127.0.0.1, with a VehicleClient or a hand-driven pymavlink link."""
 
@@ -19,10 +20,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
-from fcu.mavlink_link import UdpLink
-from fcu.mission_server import MissionItem, MissionServer
-from groundstation.client import ClientError, VehicleClient
-from groundstation.mission_client import clear_mission, download_mission, upload_mission
+from fcu.mavlink.link import UdpLink
+from fcu.modules.gcs.mission_server import MissionItem, MissionServer
+from groundstation.client.mission import clear_mission, download_mission, upload_mission
+from groundstation.client.vehicle import ClientError, VehicleClient
 
 M = mavlink
 ENU, NED, GLOBAL_INT = M.MAV_FRAME_LOCAL_ENU, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_GLOBAL_INT

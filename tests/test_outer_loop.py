@@ -29,8 +29,8 @@ from fcu.control.outer_loop import (
     path_step,
     w_s_rate,
 )
-from fcu.control.path import Axis, Path, Term, path_eval
-from fcu.control.profiles import SpeedProfile, speed_eval
+from fcu.reference.path import Axis, Path, Term, path_eval
+from fcu.reference.profiles import SpeedProfile, speed_eval
 
 SETTINGS = settings(max_examples=100, deadline=None, derandomize=True)
 G = 9.8

@@ -1,5 +1,5 @@
-"""The MAVLink parameter protocol (fcu.param_server) and the .params file format
-(fcu.params_file): unit tests with a recording send(), and end-to-end tests over real UDP
+"""The MAVLink parameter protocol (fcu.modules.gcs.param_server) and the .params file format
+(fcu.mavlink.params_file): unit tests with a recording send(), and end-to-end tests over real UDP
 sockets on 127.0.0.1 with pymavlink-encoded MAVLink 2 frames."""
 
 from __future__ import annotations
@@ -18,20 +18,20 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu import params as P
-from fcu.mavlink_link import UdpLink
-from fcu.param_server import (
-    ParamServer,
-    f32,
-    int32_to_wire,
-    statustext_messages,
-    wire_to_int32,
-)
-from fcu.params_file import (
+from fcu.mavlink.link import UdpLink
+from fcu.mavlink.params_file import (
     MAV_PARAM_TYPE_INT32,
     MAV_PARAM_TYPE_REAL32,
     format_params,
     read_params,
     write_params,
+)
+from fcu.modules.gcs.param_server import (
+    ParamServer,
+    f32,
+    int32_to_wire,
+    statustext_messages,
+    wire_to_int32,
 )
 
 INT32, REAL32 = MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32

@@ -1,4 +1,4 @@
-"""Tests for fcu.control.path and fcu.control.profiles.
+"""Tests for fcu.reference.path and fcu.reference.profiles.
 
 Every analytic derivative is compared against central finite differences of the value, and the
 paper's Section 5 path, speed assignment and yaw reference against their closed forms written
@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fcu.control.path import (
+from fcu.reference.path import (
     FUNCTIONS,
     Axis,
     Path,
@@ -26,7 +26,7 @@ from fcu.control.path import (
     path_eval,
     second_derivative_bound,
 )
-from fcu.control.profiles import SpeedProfile, YawReference, speed_eval, yaw_eval
+from fcu.reference.profiles import SpeedProfile, YawReference, speed_eval, yaw_eval
 
 SETTINGS = settings(max_examples=100, deadline=None, derandomize=True)
 

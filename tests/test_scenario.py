@@ -8,7 +8,7 @@ import re
 import pytest
 
 from fcu import params as ptable
-from groundstation.scenario import ScenarioError, builtin_names, load_scenario
+from sim_bridge.scenario import ScenarioError, builtin_names, load_scenario
 from tests.conftest import run_gcs
 
 
@@ -26,7 +26,7 @@ def test_paper_scenario_matches_section5():
     assert (p["SPD_MODE"], p["SPD_AMP"], p["SPD_OMEGA"]) == (1, 0.2, 0.05)
     assert (p["YAW_AMP"], p["YAW_OMEGA"], p["YAW_BIAS"]) == (0.1, 0.1, 0.0)
     cfg = ptable.controller_config(p)
-    from fcu.control.path import path_eval
+    from fcu.reference.path import path_eval
 
     for rho in (-7.0, 0.0, 3.3, 40.0):
         rd, _, _ = path_eval(cfg.path, rho)

@@ -1,4 +1,5 @@
-"""How the processes ask to be run (fcu.scheduling) and what keeps the real-time loop on time:
+"""How the processes ask to be run (fcu.platform.scheduling) and what keeps the real-time loop on
+time:
 CPU pinning, SCHED_FIFO when the OS allows it, a flood shed past the tick's deadline, and a
 start command that does not redo the path checks in the loop."""
 
@@ -13,9 +14,9 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 
 from fcu import params as ptable
-from fcu.firmware import FirmwareCore
-from fcu.mavlink_link import ALWAYS_DECODED, UdpLink
-from fcu.scheduling import set_realtime_priority
+from fcu.mavlink.link import ALWAYS_DECODED, UdpLink
+from fcu.modules.core import FirmwareCore
+from fcu.platform.scheduling import set_realtime_priority
 from groundstation.sitl import lockstep_cpu
 from tests.conftest import ROOT
 from tests.stack import env, free_ports, stop

@@ -1,4 +1,5 @@
-"""MAVLink 2 message signing on the ground-station links (fcu/signing.py, fcu/mavlink_link.py).
+"""MAVLink 2 message signing on the ground-station links (fcu/mavlink/signing.py,
+fcu/mavlink/link.py).
 
 The key file (format, errors that never echo it, permissions); the link's policy in process
 (signed, unsigned, wrongly signed, replayed, several frames per datagram, state across
@@ -21,8 +22,8 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fcu.mavlink_link import UdpLink
-from fcu.signing import (
+from fcu.mavlink.link import UdpLink
+from fcu.mavlink.signing import (
     PROTECTED,
     SigningKey,
     key_file_warning,
@@ -31,9 +32,9 @@ from fcu.signing import (
     now_timestamp,
     write_key,
 )
-from groundstation.client import ClientError, VehicleClient
-from groundstation.mission_client import clear_mission, download_mission, upload_mission
-from groundstation.scenario import load_scenario
+from groundstation.client.mission import clear_mission, download_mission, upload_mission
+from groundstation.client.vehicle import ClientError, VehicleClient
+from sim_bridge.scenario import load_scenario
 from tests.conftest import run_gcs
 from tests.stack import PY, ROOT, Fw, env, free_port, start_fw, stop
 

@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from groundstation.scenario import load_scenario
-from groundstation.simulate import run_closed_loop
-from groundstation.telemetry import COLUMNS, read_csv, summary
+from groundstation.analysis.simulate import run_closed_loop
+from groundstation.analysis.telemetry import COLUMNS, read_csv, summary
+from sim_bridge.scenario import load_scenario
 from tests.conftest import run_gcs
 
 

@@ -18,7 +18,7 @@ import time
 import numpy as np
 import pytest
 
-from groundstation.telemetry import COLUMNS, read_csv
+from groundstation.analysis.telemetry import COLUMNS, read_csv
 from tests.conftest import ROOT, run_gcs
 from tests.stack import free_ports
 

@@ -1,4 +1,4 @@
-"""Tests for fcu.control.spline: the natural cubic waypoint spline and the mission speed.
+"""Tests for fcu.reference.spline: the natural cubic waypoint spline and the mission speed.
 
 The spline is checked against its defining properties (interpolation, C² continuity, natural
 ends, linear extension), against central finite differences of its own value, and against
@@ -17,7 +17,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import CubicSpline
 
-from fcu.control.spline import MissionSpeed, SplinePath
+from fcu.reference.spline import MissionSpeed, SplinePath
 
 SETTINGS = settings(max_examples=40, deadline=None, derandomize=True)
 

@@ -1,5 +1,6 @@
-"""The plant link's two codecs agree: the lean hot-path codec (fcu.wire encode_*/decode_*,
-fcu.mavlink_link pack_payload/lean_payload) gives the very bytes pymavlink packs and the very
+"""The plant link's two codecs agree: the lean hot-path codec (fcu.mavlink.plant_messages
+encode_*/decode_*,
+fcu.mavlink.link pack_payload/lean_payload) gives the very bytes pymavlink packs and the very
 values pymavlink's decode gives, over random states and commands; anything it does not
 recognise is left to the full parser."""
 
@@ -12,9 +13,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
-from fcu import wire
-from fcu.mavlink_link import UdpLink
-from fcu.signing import setup
+from fcu.mavlink import plant_messages as wire
+from fcu.mavlink.link import UdpLink
+from fcu.mavlink.signing import setup
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
 anyfloat = st.floats(allow_nan=True, allow_infinity=True, width=32)
@@ -125,7 +126,7 @@ def test_lean_decoder_leaves_everything_else_to_the_full_parser():
         long = bytearray(act[:10]) + act[10:-2] + bytes(5)
         long[1] = len(long) - 10
         body = bytes(long)
-        from fcu.mavlink_link import frame_crc
+        from fcu.mavlink.link import frame_crc
 
         long_frame = body + struct.pack("<H", frame_crc(body[1:], wire._ACT_CRC))
         assert wire.decode_actuators(link, long_frame) is None

@@ -18,8 +18,8 @@ from fcu.control.controller import (
     step,
 )
 from fcu.control.outer_loop import Limits
-from fcu.control.path import Axis, Path, Term
-from fcu.control.profiles import SpeedProfile, YawReference
+from fcu.reference.path import Axis, Path, Term
+from fcu.reference.profiles import SpeedProfile, YawReference
 
 __all__ = [
     "Axis", "ControllerConfig", "ControllerState", "Evaluation", "Gains", "Limits",

@@ -5,7 +5,7 @@ the paper's laws define at that instant: thrust u and torque tau (held by the fi
 the next step), the logged signals, and the inputs that drive the controller's own states.
 ``step`` then advances every controller state (k_hat, rho, w_s and the four filter vectors) by
 dt; ``state_derivatives`` gives the same dynamics in continuous time for the reference
-integration (groundstation.reference), so the discrete and continuous loops share one
+integration (groundstation.analysis.reference), so the discrete and continuous loops share one
 implementation of every law.
 
 Discretization (``step``): each controller state equation is linear in its own state once the
@@ -39,8 +39,8 @@ from fcu.control.outer_loop import (
     path_step,
     w_s_rate,
 )
-from fcu.control.path import Path, Vec3
-from fcu.control.profiles import Descent, SpeedProfile, SpeedScale, YawReference, yaw_eval
+from fcu.reference.path import Path, Vec3
+from fcu.reference.profiles import Descent, SpeedProfile, SpeedScale, YawReference, yaw_eval
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 
@@ -66,7 +66,7 @@ class ControllerConfig:
     """Everything the controller needs: gains, guards, the task and its model of the vehicle.
 
     ``path`` is any object with ``eval(rho) -> (r_d, r_d^rho, r_d^rho rho)`` (the parametric
-    family fcu.control.path.Path, or a waypoint spline); ``speed`` any object with
+    family fcu.reference.path.Path, or a waypoint spline); ``speed`` any object with
     ``eval(rho, r_d^rho, r_d^rho rho, t) -> (v_s, v_s^rho, v_s^t)``.
 
     J [kg m^2] (diagonal) and g [m/s^2] are the controller's model; the mass is not: it is

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fcu.control.path import Vec3
+from fcu.reference.path import Vec3
 
 # Saturation flags (bit mask), reported by the controller so a firmware can count them.
 SAT_FZ = 1  # mu_dz + g raised to fz_min: desired thrust would not point up

@@ -16,7 +16,7 @@ Values are held as what the wire carries: REAL32 parameters as the float32-round
 PARAM_SET's float field bytewise, as PX4 does: the four bytes of the little-endian int32,
 reinterpreted as a float32.
 
-Accepted changes are persisted atomically to the store file (``fcu.params_file`` format) and
+Accepted changes are persisted atomically to the store file (``fcu.mavlink.params_file`` format) and
 reported through ``on_change``.
 """
 
@@ -32,7 +32,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu import params as P
-from fcu.params_file import (
+from fcu.mavlink.params_file import (
     MAV_PARAM_TYPE_INT32,
     MAV_PARAM_TYPE_REAL32,
     read_entries,

@@ -1,4 +1,4 @@
-"""Redraw the paper's Figures 3-6 from a telemetry table (groundstation.telemetry columns).
+"""Redraw the paper's Figures 3-6 from a telemetry table (groundstation.analysis.telemetry columns).
 
 Figure 3: speed signal rho_dot against v_s, the mass estimate m_hat and |k~|^2 (k = 1/m).
 Figure 4: control u and torques tau_1..tau_3.
@@ -15,7 +15,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from groundstation.telemetry import (  # noqa: E402
+from groundstation.analysis.telemetry import (  # noqa: E402
     atomic_write_bytes,
     attitude_error_sq,
     position_error_sq,

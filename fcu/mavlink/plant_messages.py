@@ -30,7 +30,7 @@ Two codecs, one contract. The pymavlink message builders and readers (``odometry
 ``measurement_from_odometry``, ``actuator_message``, ``actuator_from_message``) serve every
 path; the lean codec (``encode_odometry``/``decode_odometry``, ``encode_actuators``/
 ``decode_actuators``) is the lockstep hot path: struct packing of the same payload layout
-(pymavlink's own ``unpacker``), framing and CRC in fcu.mavlink_link, no message objects. It
+(pymavlink's own ``unpacker``), framing and CRC in fcu.mavlink.link, no message objects. It
 produces the same bytes and the same decoded values as pymavlink (tests/test_wire.py holds
 this over random states); a datagram it does not recognise (signed, several frames, another
 message, garbage) goes to the full parser, which counts what it drops.
@@ -45,7 +45,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fcu import frames
 from fcu.control import Measurement
-from fcu.mavlink_link import UdpLink
+from fcu.mavlink.link import UdpLink
 
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # 128
 AUTO = mavlink.MAV_MODE_FLAG_AUTO_ENABLED  # 4

@@ -2,7 +2,8 @@
 the secret's handling, and which messages need a signature.
 
 The key file holds the 32-byte secret as 64 hexadecimal characters (whitespace or a newline
-around it allowed, nothing else). Make one with ``python -m fcu.signing FILE`` (mode 0600, from
+around it allowed, nothing else). Make one with ``python -m fcu.mavlink.signing FILE`` (mode 0600,
+from
 ``os.urandom``); the same file goes to ``fcu --signing-key FILE`` and to the ground station
 (``gcs ... --signing-key FILE``, ``gcs sitl ... --signing-key FILE``).
 
@@ -237,10 +238,11 @@ def setup(tx: mavlink.MAVLink, rx: SigningParser, key: bytes, link_id: int = 0) 
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m fcu.signing FILE``: write a new key file (mode 0600; refuses to overwrite)."""
+    """``python -m fcu.mavlink.signing FILE``: write a new key file (mode 0600; refuses to
+    overwrite)."""
     import argparse
 
-    ap = argparse.ArgumentParser(prog="python -m fcu.signing",
+    ap = argparse.ArgumentParser(prog="python -m fcu.mavlink.signing",
                                  description="write a new MAVLink 2 signing key file")
     ap.add_argument("file", type=Path)
     ap.add_argument("--force", action="store_true", help="overwrite an existing file")

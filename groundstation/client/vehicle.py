@@ -20,7 +20,8 @@ Protocols (https://mavlink.io/en/services/):
 
 Every failure (no answer within the timeout, a socket error) raises ``ClientError(message)``.
 
-Signing: with ``signing_key`` (the 32-byte secret, ``fcu.signing.load_key``) every message sent
+Signing: with ``signing_key`` (the 32-byte secret, ``fcu.mavlink.signing.load_key``) every message
+sent
 is MAVLink 2 signed (link id 0, timestamps from the wall clock), as a vehicle started with
 ``fcu --signing-key`` requires for parameter writes, commands and mission uploads. What the
 vehicle sends is read whether it is signed or not. The key is never logged or shown.
@@ -43,8 +44,8 @@ from typing import BinaryIO
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fcu.mavlink_link import Addr, UdpLink
-from fcu.param_server import f32, f32_str, int32_to_wire
+from fcu.mavlink.link import Addr, UdpLink
+from fcu.modules.gcs.param_server import f32, f32_str, int32_to_wire
 from fcu.params import BY_NAME
 
 M = mavlink
@@ -93,7 +94,7 @@ def wire_value(name: str, value: float) -> float:
 
 def format_value(value: float) -> str:
     """Render a parameter value: ints as ints, floats as the shortest text that reads back as the
-    same float32 (``fcu.param_server.f32_str``)."""
+    same float32 (``fcu.modules.gcs.param_server.f32_str``)."""
     if isinstance(value, int):
         return str(value)
     return f32_str(f32(value)) if math.isfinite(value) else repr(value)

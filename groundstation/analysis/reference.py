@@ -17,8 +17,8 @@ from scipy.integrate import solve_ivp
 
 from fcu.control import ControllerState, Measurement, evaluate, state_derivatives
 from fcu.params import controller_config
-from groundstation.scenario import Scenario
 from sim_bridge.plant import derivatives as plant_derivatives
+from sim_bridge.scenario import Scenario
 
 
 def _unpack(y) -> tuple[tuple[float, ...], ControllerState]:

@@ -37,8 +37,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from fcu.atomic import atomic_write_bytes
 from fcu.params import BY_NAME
+from fcu.platform.atomic import atomic_write_bytes
 
 MAV_PARAM_TYPE_INT32 = 6
 MAV_PARAM_TYPE_REAL32 = 9

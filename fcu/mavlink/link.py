@@ -7,8 +7,10 @@ not glue onto the next datagram), with pymavlink's robust parsing; anything that
 message (bad CRC, bad length, garbage, a message id unknown to the common dialect, a decoder
 exception) is counted in ``stats`` and dropped.
 
-MAVLink 2 signing (``signing_key``, see ``fcu.signing``): everything sent is signed; a received
-message of a ``protected`` type (``fcu.signing.PROTECTED``: parameter writes, commands except the
+MAVLink 2 signing (``signing_key``, see ``fcu.mavlink.signing``): everything sent is signed; a
+received
+message of a ``protected`` type (``fcu.mavlink.signing.PROTECTED``: parameter writes, commands
+except the
 read-only requests, mission writes, setpoints...) is refused unless its signature is valid and
 its timestamp newer than the last of its stream: refused messages are dropped and counted
 (``stats.rejected_unsigned``, ``rejected_bad_signature``, ``rejected_replay``, all also in
@@ -27,13 +29,14 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fcu import signing as sig
+from fcu.mavlink import signing as sig
 
 Addr = tuple[str, int]
 
 ALWAYS_DECODED = 4  # datagrams of one recv() decoded whatever its deadline (see recv)
 
-# -- the MAVLink 2 frame, for the lean codec of the hot path (fcu.wire) ----------------------
+# -- the MAVLink 2 frame, for the lean codec of the hot path (fcu.mavlink.plant_messages)
+# ----------------------
 # header: magic 0xFD, payload length, incompat flags, compat flags, seq, sysid, compid, msgid
 # (24 bit, little endian); then the payload, then the CRC-16/MCRF4XX of everything after the
 # magic followed by the message's CRC_EXTRA byte. The 25 signature bytes of a signed frame
@@ -74,7 +77,7 @@ class LinkStats:
         self.by_reason[key] = self.by_reason.get(key, 0) + 1
 
     def reject(self, verdict: str) -> None:
-        """Count one protected message refused for ``verdict`` (fcu.signing.UNSIGNED,
+        """Count one protected message refused for ``verdict`` (fcu.mavlink.signing.UNSIGNED,
         BAD_SIGNATURE or REPLAY)."""
         name = f"rejected_{verdict}"
         setattr(self, name, getattr(self, name) + 1)

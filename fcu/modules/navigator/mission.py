@@ -1,16 +1,17 @@
 """Waypoint missions as the controller's path: items -> a checked flight plan. No I/O.
 
-A mission is a list of MAVLink mission items (fcu.mission_server.MissionItem). NAV_WAYPOINT items
+A mission is a list of MAVLink mission items (fcu.modules.gcs.mission_server.MissionItem).
+NAV_WAYPOINT items
 give the waypoints: in a local frame (MAV_FRAME_LOCAL_ENU or MAV_FRAME_LOCAL_NED; x, y in
 metres * 1e4 as MISSION_ITEM_INT defines), or in a global frame (latitude, longitude in
 degrees * 1e7; altitude absolute or relative to home), converted to ENU about the home point
 HOME_LAT_E7, HOME_LON_E7, HOME_ALT (fcu.frames.geodetic_to_enu), as QGroundControl and MAVProxy
 send them; the path
-r_d(rho) is the natural cubic spline through them in chord length (fcu.control.spline:
+r_d(rho) is the natural cubic spline through them in chord length (fcu.reference.spline:
 C2-continuous, bounded r_d^rho rho as Assumption 1 asks, rho in metres of chord). A
 MAV_CMD_DO_CHANGE_SPEED item sets the speed along the path (param2, m/s) from the preceding
 waypoint on (before the first waypoint: from the start); without one the speed is MIS_SPEED.
-The speed assignment is then v_s = s(rho) e(rho) / |r_d^rho| (fcu.control.spline.MissionSpeed):
+The speed assignment is then v_s = s(rho) e(rho) / |r_d^rho| (fcu.reference.spline.MissionSpeed):
 it blends smoothly across speed changes and goes smoothly to zero over the last MIS_END_RAMP
 metres, so the vehicle comes to a hold at the last waypoint.
 
@@ -28,9 +29,9 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as M
 
-from fcu.control.spline import MissionSpeed, SplinePath
 from fcu.frames import geodetic_to_enu
-from fcu.mission_server import MissionItem
+from fcu.modules.gcs.mission_server import MissionItem
+from fcu.reference.spline import MissionSpeed, SplinePath
 
 NAV_WAYPOINT = M.MAV_CMD_NAV_WAYPOINT
 CHANGE_SPEED = M.MAV_CMD_DO_CHANGE_SPEED

@@ -27,7 +27,8 @@ requests for another mission type are answered MISSION_ACK MAV_MISSION_UNSUPPORT
 
 Positions of local-frame items travel as the MISSION_ITEM_INT spec says: x and y as int32
 metres * 1e4, z as a float32 in metres (``MissionItem.enu`` decodes MAV_FRAME_LOCAL_ENU and
-MAV_FRAME_LOCAL_NED; global frames are converted by fcu.mission about the home point).
+MAV_FRAME_LOCAL_NED; global frames are converted by fcu.modules.navigator.mission about the home
+point).
 
 ``handle`` never raises on what arrives: messages for another target (not our sysid/compid and
 not 0), fields out of range and decoder oddities are answered or dropped, never propagated.
@@ -45,8 +46,8 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu.frames import ned_to_enu
-from fcu.param_server import f32 as _f32
-from fcu.param_server import statustext_messages
+from fcu.modules.gcs.param_server import f32 as _f32
+from fcu.modules.gcs.param_server import statustext_messages
 
 M = mavlink
 Addr = Any  # whatever the link's send() takes as a destination, e.g. (host, port)

@@ -20,7 +20,7 @@ import ctypes
 import gc
 import os
 
-from fcu.argtypes import cpu, int_range
+from fcu.platform.argtypes import cpu, int_range
 
 PR_SET_TIMERSLACK = 29  # prctl(2)
 

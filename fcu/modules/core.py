@@ -36,7 +36,7 @@ from fcu.control import (
     initial_state,
 )
 from fcu.control.outer_loop import SAT_ASIN, SAT_FZ, SAT_KHAT, SAT_THETA, SAT_THRUST, SAT_TILT
-from fcu.control.profiles import Descent, SpeedScale
+from fcu.reference.profiles import Descent, SpeedScale
 
 ZERO_TAU = (0.0, 0.0, 0.0)
 LATE_WINDOW_US = 100_000  # a frame at most this much older than the last is late, not a reset
@@ -73,7 +73,7 @@ class FirmwareCore:
             self.values.update(values)
         self.scale: SpeedScale | None = None  # pause/continue ramps of v_s
         self.paused = False
-        self.mission = None  # fcu.mission.MissionPlan, flown instead of the PTH_ path if set
+        self.mission = None  # a MissionPlan, flown instead of the PTH_ path if set
         self.flying_mission = None  # the plan of the running maneuver
         self.descent: Descent | None = None  # a landing in progress
         self.landed_at: float | None = None  # maneuver time [s] of the last touchdown
@@ -119,7 +119,8 @@ class FirmwareCore:
         return self._verdict[1]
 
     def set_mission(self, plan) -> None:
-        """Fly ``plan`` (a fcu.mission.MissionPlan, or None for the PTH_ path) from the next
+        """Fly ``plan`` (a fcu.modules.navigator.mission.MissionPlan, or None for the PTH_ path)
+        from the next
         start on; a running maneuver keeps its path."""
         self.mission = plan
 
@@ -146,7 +147,7 @@ class FirmwareCore:
 
     def land(self) -> str | None:
         """Land: hold the path point (v_s ramps to zero over SPD_RAMP_T, as a pause) and lower
-        the reference from there at LND_SPEED [m/s] (fcu.control.profiles.Descent); on
+        the reference from there at LND_SPEED [m/s] (fcu.reference.profiles.Descent); on
         touchdown (z <= LND_ALT + LAND_TOUCH_M) the maneuver ends and the vehicle disarms."""
         if not self.running:
             return "land refused: the maneuver is not running"

@@ -67,7 +67,7 @@ class Scenario:
         DO_CHANGE_SPEED after each waypoint that sets a speed."""
         from pymavlink.dialects.v20 import common as M
 
-        from fcu.mission_server import MissionItem
+        from fcu.modules.gcs.mission_server import MissionItem
 
         items = []
         for (e, n, u), speed in self.waypoints:
@@ -80,8 +80,8 @@ class Scenario:
 
 
 def builtin_names() -> list[str]:
-    """Names of the scenarios shipped in groundstation/scenarios/."""
-    folder = resources.files("groundstation") / "scenarios"
+    """Names of the scenarios shipped in sim_bridge/scenarios/."""
+    folder = resources.files("sim_bridge") / "scenarios"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
@@ -94,7 +94,7 @@ def resolve(spec: str) -> tuple[str, bytes]:
         except OSError as e:
             raise ScenarioError(str(p), "file", f"cannot read: {e.strerror or e}") from None
     if spec in builtin_names():
-        res = resources.files("groundstation") / "scenarios" / f"{spec}.toml"
+        res = resources.files("sim_bridge") / "scenarios" / f"{spec}.toml"
         return spec, res.read_bytes()
     known = ", ".join(builtin_names())
     raise ScenarioError(spec, "file", f"no such file or built-in scenario (built-in: {known})")
@@ -297,8 +297,8 @@ def parse_scenario(doc: dict, source: str) -> Scenario:
             if sp is not None:
                 sp = _number(source, f"{where}.speed", sp, positive=True)
             waypoints.append((pos, sp))
-        from fcu.mission import build_plan
-        from fcu.mission_server import MissionItem
+        from fcu.modules.gcs.mission_server import MissionItem
+        from fcu.modules.navigator.mission import build_plan
 
         items = Scenario("", source, plant, initial, waypoints=tuple(waypoints)).mission_items()
         try:

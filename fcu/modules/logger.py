@@ -1,5 +1,6 @@
 """The firmware's onboard flight log, as PX4's logger writes a ulog: one binary row per control
-step while a maneuver runs, with the telemetry columns (groundstation.telemetry.COLUMNS order).
+step while a maneuver runs, with the telemetry columns (groundstation.analysis.telemetry.COLUMNS
+order).
 
 Format: the 8-byte magic ``MSITLOG1``, a little-endian uint32 header length, a UTF-8 JSON header
 ({"columns": [...], "meta": {...}}), then rows of little-endian float64. The file is written as

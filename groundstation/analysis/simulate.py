@@ -1,6 +1,7 @@
 """The closed loop in one process: the firmware core against the plant, no network.
 
-This is what ``gcs simulate`` runs. It drives fcu.firmware.FirmwareCore exactly as the fcu process
+This is what ``gcs simulate`` runs. It drives fcu.modules.core.FirmwareCore exactly as the fcu
+process
 does in lockstep, frame by frame, with the plant's clock in integer microseconds: frame k has
 time_usec = k * dt_us, dt_us = round(1e6 / rate). The controller evaluates at each frame and
 its (u, tau) are held while the plant advances to the next one. The only difference from a
@@ -13,9 +14,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from fcu.control import Measurement
-from fcu.firmware import FirmwareCore
-from groundstation.scenario import Scenario
+from fcu.modules.core import FirmwareCore
 from sim_bridge.plant import ground_contact, rk4_step
+from sim_bridge.scenario import Scenario
 
 Row = tuple[float, ...]
 
@@ -23,13 +24,13 @@ Row = tuple[float, ...]
 def run_closed_loop(sc: Scenario, duration: float, rate: float, substeps: int = 1,
                     progress: Callable[[int, int], None] | None = None) -> tuple[list[Row], int]:
     """Fly the scenario for ``duration`` [s] at ``rate`` [Hz]; return (telemetry rows, the OR
-    of every step's saturation flags). Rows follow groundstation.telemetry.COLUMNS, one per
+    of every step's saturation flags). Rows follow groundstation.analysis.telemetry.COLUMNS, one per
     step including t = duration."""
     rows: list[Row] = []
     sat_all = 0
     core = FirmwareCore(sc.params, rate, log_row=rows.append)
     if sc.waypoints:
-        from fcu.mission import build_plan
+        from fcu.modules.navigator.mission import build_plan
 
         plan = build_plan(sc.mission_items(), sc.params)
         if isinstance(plan, str):  # load_scenario checked it already

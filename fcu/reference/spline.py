@@ -9,7 +9,7 @@ conditions make r_d^rho rho = 0 at both ends, the extension keeps the path C² o
 On every segment [rho_i, rho_{i+1}] each axis is the cubic a + b u + c u² + d u³, u = rho - rho_i;
 the coefficients are built once (tridiagonal solve, Thomas algorithm) and stored as plain floats,
 so ``SplinePath.eval`` is pure Python: one ``bisect`` and a few multiply-adds (the hot path of the
-controller, same tuple shape as ``fcu.control.path.path_eval``).
+controller, same tuple shape as ``fcu.reference.path.path_eval``).
 
 ``MissionSpeed`` is the speed assignment of a mission (the dynamic task, Section 2):
 
@@ -33,7 +33,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fcu.control.path import Vec3
+from fcu.reference.path import Vec3
 
 #: Relative safety margin subtracted by ``SplinePath.min_tangent_norm`` (times max |r_d^rho|) to
 #: cover floating-point rounding of the otherwise exact per-segment minimum.

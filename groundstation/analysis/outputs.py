@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from groundstation import figures, telemetry
+from groundstation.analysis import figures, telemetry
 
 
 def write_outputs(out: Path, rows: Sequence[Sequence[float]], true_mass: float | None,

@@ -1,6 +1,7 @@
 """The ground station's side of the MAVLink mission protocol
 (https://mavlink.io/en/services/mission.html) for flight plans (MAV_MISSION_TYPE_MISSION), on a
-connected ``groundstation.client.VehicleClient``; the vehicle side is ``fcu.mission_server``.
+connected ``groundstation.client.vehicle.VehicleClient``; the vehicle side is
+``fcu.modules.gcs.mission_server``.
 
 * ``upload_mission``: MISSION_COUNT, then every MISSION_REQUEST_INT (or legacy MISSION_REQUEST)
   is answered with the MISSION_ITEM_INT asked for, until the vehicle's MISSION_ACK. MISSION_COUNT
@@ -25,8 +26,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fcu.mission_server import MISSION_TYPE, MissionItem, result_name
-from groundstation.client import REASON_LINGER, ClientError, Message, VehicleClient
+from fcu.modules.gcs.mission_server import MISSION_TYPE, MissionItem, result_name
+from groundstation.client.vehicle import REASON_LINGER, ClientError, Message, VehicleClient
 
 M = mavlink
 

@@ -19,8 +19,8 @@ import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-from fcu.atomic import atomic_write_bytes
-from fcu.onboard_log import COLUMNS
+from fcu.modules.logger import COLUMNS
+from fcu.platform.atomic import atomic_write_bytes
 
 __all__ = ["COLUMNS", "atomic_write_bytes", "attitude_error_sq", "csv_bytes", "position_error_sq",
            "read_csv", "summary", "write_csv"]

@@ -2,7 +2,7 @@
 
 The maneuver flies r_d(rho) with rho' = v_s (plus the path-following correction w_s, which the
 check leaves out). On the path, the desired acceleration is then, with s(t) = bias + amp
-sin(omega t + phase) and s_t = ds/dt (fcu.control.profiles):
+sin(omega t + phase) and s_t = ds/dt (fcu.reference.profiles):
 
     speed mode (v_s = s / |r_d^rho|):  a = s_t T + s^2 K,
         T = r_d^rho / |r_d^rho| (unit tangent), K = (r_d^rhorho - (r_d^rhorho . T) T) / |r_d^rho|^2
@@ -16,7 +16,7 @@ below pi/2 as Assumption 3 asks). ``flyability_problem`` samples rho over [rho_l
 (the firmware's PTH_CHK_SPAN around MAN_RHO0) and t over one period of s(t), takes the worst
 combination (a conservative bound: not every (rho, t) pair occurs in a flight) and compares it
 with LIM_TILT, LIM_THR_MAX and LIM_FZ_MIN, with the mass the firmware starts from
-(m = 1 / MAN_KHAT0), as fcu.mission.build_plan does for missions.
+(m = 1 / MAN_KHAT0), as fcu.modules.navigator.mission.build_plan does for missions.
 
 This is the feed-forward demand on the path only: the feedback that pulls the vehicle onto the
 path (and the pause/continue ramps of v_s) needs more, so passing is necessary, not sufficient.
@@ -30,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fcu.control.path import Path, axis_derivatives_array
-from fcu.control.profiles import SpeedProfile
+from fcu.reference.path import Path, axis_derivatives_array
+from fcu.reference.profiles import SpeedProfile
 
 MAX_RHO_SAMPLES = 100_001  # the rho grid is at most this fine (about 20 ms of numpy)
 T_SAMPLES = 64  # samples of one period of s(t)

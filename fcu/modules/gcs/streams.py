@@ -12,7 +12,7 @@ which a guard saturated, fcu.control.outer_loop.SAT_*) and dropped (datagrams an
 dropped on every link, the count SYS_STATUS errors_comm clips at 65535); in real time also
 jitter_us (the largest period error since the previous report [us]) and overruns (a count).
 DEBUG_FLOAT_ARRAY named
-"maneuver" (off by default) carries one full telemetry row (groundstation.telemetry columns
+"maneuver" (off by default) carries one full telemetry row (groundstation.analysis.telemetry columns
 t..tau_z, t in data[0]) in float32, which ``gcs record`` asks for.
 """
 
