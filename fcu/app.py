@@ -1,5 +1,7 @@
-"""``fcu``: the firmware process. Sockets, clocks, scheduling; the math lives in fcu.control and
-the step in fcu.modules.core.
+"""``fcu``: the firmware process, as wiring and a loop. The modules it wires: the core
+(fcu.modules.core: commander, navigator, controller), the plant link
+(fcu.modules.plant_link), the ground-station links and servers (fcu.modules.gcs: commands,
+streams, parameters, missions) and the onboard logger (fcu.modules.logger).
 
     fcu [--mode lockstep|realtime] [--rate HZ] [--plant HOST:PORT] [--bind ADDR]
         [--gcs-port 14550] [--api-port 14540] [--sysid 1] [--params FILE] [--log-dir DIR]
@@ -37,46 +39,73 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import select
 import signal
 import sys
 import time
 from array import array
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fcu.mavlink import plant_messages as wire
+from fcu.contracts import ActuatorOutputs, Severity
 from fcu.mavlink.link import Addr, UdpLink
-from fcu.modules.core import LATE_WINDOW_US, FirmwareCore
+from fcu.modules.core import FirmwareCore
 from fcu.modules.gcs import streams
-from fcu.modules.gcs.mission_server import MissionServer
-from fcu.modules.gcs.param_server import ParamServer, statustext_messages
-from fcu.modules.logger import LogWriter
-from fcu.modules.navigator.mission import build_plan
+from fcu.modules.gcs.commands import CommandDispatcher
+from fcu.modules.gcs.links import GcsLink, GroundStations
+from fcu.modules.gcs.missions import Missions
+from fcu.modules.gcs.param_server import ParamServer
+from fcu.modules.logger import Logger
+from fcu.modules.navigator.param_path import table_problem
+from fcu.modules.options import PLANT_TIMEOUT_S, add_failsafe_options
+from fcu.modules.plant_link import NativePlantLink
 from fcu.platform.argtypes import bounded, hostport
 from fcu.platform.scheduling import add_scheduling_options, apply_scheduling
 
 M = mavlink
-PEER_TIMEOUT_S = 10.0  # a ground station that says nothing for this long stops getting telemetry
-PLANT_TIMEOUT_S = 0.5  # default --plant-timeout: no state for this long [s wall] = link lost
-GCS_LOSS_ACTIONS = ("continue", "hold", "land")
-GCS_BATCH = 64  # datagrams read from one ground-station link per poll (a flood is shed)
 DEFAULT_SPIN_US = 200.0  # default --spin-us: real time, polling awake before each tick [us]
 TICK_MARGIN_S = 50e-6  # real time: ground-station decoding stops this long before a tick [s]
+CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
 
 
-def _param_int(x: float) -> int:
-    """A COMMAND_LONG float parameter that carries an integer; -1 for NaN, inf or a fraction
-    (no command takes -1 where an id or an option is meant, so it is refused downstream)."""
-    if not math.isfinite(x) or x != int(x):
-        return -1
-    return int(x)
+@dataclass
+class LoopStats:
+    """The real-time loop's health: overruns, period errors, the share of time spent busy."""
+
+    overruns: int = 0
+    jitter_us: array = field(default_factory=lambda: array("f"))
+    jitter_window_max: float = 0.0  # largest |period error| [us] since the last report
+    busy: float = 0.0  # [s] spent handling datagrams since the last housekeeping
+    busy_since: float = field(default_factory=time.monotonic)
+    load_permille: int = 0
+
+    def period(self, err_us: float) -> None:
+        self.jitter_us.append(err_us)
+        a = abs(err_us)
+        if a > self.jitter_window_max:
+            self.jitter_window_max = a
+
+    def take_load(self, now: float) -> None:
+        span = now - self.busy_since
+        if span > 0:
+            self.load_permille = int(1000 * self.busy / span)
+        self.busy, self.busy_since = 0.0, now
+
+    def percentiles(self) -> str:
+        js = sorted(abs(x) for x in self.jitter_us)
+        if not js:
+            return ""
+        p = lambda q: js[min(len(js) - 1, int(q * (len(js) - 1)))]  # noqa: E731
+        return (f"overruns {self.overruns}, period error p50 {p(0.5):.0f} us, "
+                f"p99 {p(0.99):.0f} us, max {js[-1]:.0f} us")
 
 
 class Firmware:
-    """The firmware process: links, clocks, parameters, commands, telemetry, onboard log."""
+    """The firmware process: its modules, wired to its links and clocks."""
 
     def __init__(self, mode: str = "lockstep", rate: float = 500.0,
                  plant: Addr = ("127.0.0.1", 4560), bind: str = "127.0.0.1",
@@ -88,448 +117,197 @@ class Firmware:
         self.lockstep = mode == "lockstep"
         self.rate = rate
         self.sysid = sysid
-        self.t_boot = time.monotonic()
-        self.plant = UdpLink(bind=(bind, 0), remote=plant, sysid=sysid, compid=1)
         self.signing = signing_key is not None
-        self.gcs = [UdpLink(bind=(bind, p), sysid=sysid, compid=1, signing_key=signing_key)
-                    for p in gcs_ports]
-        self.sched = {id(link): streams.StreamSchedule() for link in self.gcs}
-        self._addr_link: dict[Addr, UdpLink] = {}
-        self.params = ParamServer(params_file, sysid, 1, send=self._send_to,
-                                  on_change=self._params_changed)
-        self.params.locked = self._param_locked
-        self.log_dir = Path(log_dir) if log_dir else None
-        self.log: LogWriter | None = None
-        self.log_count = 0
-        self.last_row: tuple[float, ...] | None = None
-        self.last_row_usec = 0
-        self.core = FirmwareCore(self.params.values, rate, log_row=self._log_row,
-                                 notify=self.statustext)
-        self._plan = None  # the plan validated for the upload being committed
-        self.missions = MissionServer(sysid, 1, send=self._send_to,
-                                      validate=self._validate_mission,
-                                      on_commit=self._mission_committed,
-                                      broadcast=self._broadcast)
-        self.plant_seen = -math.inf  # wall time of the last state
-        self.fw_time = 0.0  # firmware clock [s]
-        self.stop_requested = False
-        self.handler_errors = 0  # messages whose handling raised (counted, dropped)
-        self._text_id = 0
-        self.overruns = 0
-        self.jitter_us = array("f")
-        self.jitter_window_max = 0.0  # largest |period error| [us] since the last report
-        self._busy = 0.0
-        self._busy_since = time.monotonic()
-        self._load = 0
-        # link failsafes
         self.plant_timeout = plant_timeout
-        self.plant_failsafe = False  # real time: no state for plant_timeout while running
         self.gcs_timeout = gcs_timeout  # 0 = off
         self.gcs_loss_action = gcs_loss_action
-        self.gcs_heard = False  # a ground station has talked to us since start-up
-        self.gcs_heard_wall = -math.inf  # wall time of the last ground-station message
-        self.gcs_silence_fw = 0.0  # lockstep: firmware-clock seconds since that message
-        self.gcs_lost = False
-        self.gcs_held = False  # the hold of the current loss paused the maneuver
-        self._newest_usec = -1
-        self._socks = [self.plant.sock] + [g.sock for g in self.gcs]
-        self._answer = b""  # lockstep: the actuator datagram of the last frame answered
-        self._answered_usec = -1  # ... and that frame's time_usec
+        self.fw_time = 0.0  # firmware clock [s]: the plant's in lockstep, the wall's in real time
+        self.stop_requested = False
+        self.handler_errors = 0  # messages whose handling raised (counted, dropped)
+        self.loop = LoopStats()
         self.spin = DEFAULT_SPIN_US / 1e6  # real time: [s] before a tick spent polling, awake
+        self.gcs_heard_ever = False  # a ground station has talked to us since start-up
+        self.gcs_heard_wall = -math.inf  # [s monotonic] of the last ground-station message
+        self.gcs_silence_fw = 0.0  # lockstep: firmware-clock seconds since that message
+        self.last_row: tuple[float, ...] | None = None
+        self.last_row_usec = 0
+        self.logger = Logger(log_dir)
+        self.gcs = GroundStations(bind, gcs_ports, sysid, signing_key, greeting=self.heartbeat,
+                                  on_heard=self._gcs_heard)
+        self.params_file = params_file
+        self._boot()
+        self.plant = NativePlantLink(UdpLink(bind=(bind, 0), remote=plant, sysid=sysid,
+                                             compid=1),
+                                     self.lockstep, self.core.expected_dt_us,
+                                     step=self._plant_step, on_reset=self._plant_reset)
+        self.missions = Missions(sysid, lambda: self.core, send=self.gcs.send_to,
+                                 broadcast=self.gcs.broadcast, statustext=self.statustext)
+        self.commands = CommandDispatcher(sysid, self)
+        self._socks = [self.plant.fileno(), *self.gcs.socks()]
+
+    def _boot(self) -> None:
+        """Read the parameter store and build the core: at start-up and on reboot."""
+        self.params = ParamServer(self.params_file, self.sysid, 1, send=self.gcs.send_to,
+                                  on_change=self._params_changed, locked=self._param_locked,
+                                  check=table_problem)
         for w in self.params.warnings:
             print(f"fcu: {w}", file=sys.stderr)
+        self.core = FirmwareCore(self.params.values, self.rate, log_row=self._log_row,
+                                 notify=self.statustext)
 
-    # -- helpers --------------------------------------------------------------------------
+    # -- what the modules ask of the process (fcu.modules.gcs.commands.CommandTarget) -----
     def plant_alive(self) -> bool:
-        return time.monotonic() - self.plant_seen < self.plant_timeout
+        return time.monotonic() - self.plant.seen < self.plant_timeout
 
     def heartbeat(self) -> M.MAVLink_heartbeat_message:
-        """HEARTBEAT for the ground stations: MAV_STATE_CRITICAL while in the plant failsafe."""
-        hb = streams.heartbeat(self.core.armed, self.core.running)
-        if self.plant_failsafe:
-            hb.system_status = M.MAV_STATE_CRITICAL
-        return hb
+        return streams.heartbeat(self.core.status())
 
-    def dropped_total(self) -> int:
-        return self.plant.stats.rx_dropped + sum(g.stats.rx_dropped for g in self.gcs)
+    def statustext(self, text: str, severity: int = Severity.WARNING) -> None:
+        self.gcs.statustext(text, severity)
 
-    def drop_rate_permyriad(self) -> int:
-        rx = self.plant.stats.rx_datagrams + sum(g.stats.rx_datagrams for g in self.gcs)
-        return int(10000 * self.dropped_total() / rx) if rx else 0
+    def maneuver_started(self) -> None:
+        self.logger.open({"sysid": self.sysid, "mode": self.mode, "rate_hz": self.rate,
+                          "params": self.core.values})
 
-    def load_permille(self) -> int:
-        return self._load
-
-    def time_boot_ms(self) -> int:
-        return int(self.fw_time * 1000) & 0xFFFFFFFF
-
-    def _send_to(self, msg: M.MAVLink_message, addr: Addr) -> None:
-        link = self._addr_link.get(addr)
-        if link is not None:
-            link.send(msg, addr)
-
-    def statustext(self, text: str, severity: int = M.MAV_SEVERITY_WARNING) -> None:
-        """Send a STATUSTEXT to every ground station (and echo it on stderr)."""
-        print(f"fcu: {text}", file=sys.stderr)
-        self._text_id = self._text_id % 65535 + 1
-        for msg in statustext_messages(severity, text, self._text_id):
-            for link in self.gcs:
-                link.send_to_peers(msg)
-
-    def _broadcast(self, msg: M.MAVLink_message) -> None:
-        for link in self.gcs:
-            link.send_to_peers(msg)
-
-    def _params_changed(self, values: dict[str, float]) -> None:
-        self.core.set_params(values)
-
-    # -- missions -------------------------------------------------------------------------
-    def _validate_mission(self, items) -> str | tuple[int, str] | None:
-        if self.core.running:  # the flying plan's items and progress must stay what they are
-            return (M.MAV_MISSION_DENIED, "mission upload refused while the maneuver runs: "
-                    "disarm first (the flying path is kept)")
-        if not items:
-            self._plan = None
-            return None
-        plan = build_plan(items, self.core.values)
-        if isinstance(plan, str):
-            return plan
-        self._plan = plan
-        return None
-
-    def _mission_committed(self, items) -> None:
-        self.core.set_mission(self._plan if items else None)
-        if items:
-            p = self._plan.path
-            self.statustext(f"mission: {len(p.knots)} waypoints, {p.length:.1f} m of path; "
-                            "flown from the next start", M.MAV_SEVERITY_INFO)
-        else:
-            self.statustext("mission cleared: the PTH_ path is flown", M.MAV_SEVERITY_INFO)
-
-    def _mission_progress(self) -> None:
-        core = self.core
-        plan = core.flying_mission
-        # MISSION_* messages name items of the stored mission: only while it is the flying one
-        # (a clear during the flight leaves the plan flying but the store empty)
-        stored = tuple(self.missions.items) == plan.items
-        for seq in core.reached:
-            if stored:
-                self.missions.reached(seq)
-            self.statustext(f"reached waypoint {plan.waypoint_seqs.index(seq)} (item {seq})",
-                            M.MAV_SEVERITY_INFO)
-        core.reached.clear()
-        if core.next_wp < len(plan.waypoint_seqs):
-            if stored:
-                self.missions.set_current(plan.waypoint_seqs[core.next_wp],
-                                          M.MISSION_STATE_ACTIVE)
-        else:
-            if stored:
-                self.missions.set_state(M.MISSION_STATE_COMPLETE)
-            self.statustext("mission complete: holding at the last waypoint",
-                            M.MAV_SEVERITY_INFO)
-
-    def _param_locked(self, name: str) -> str | None:
-        if self.core.running and name.startswith(("PTH_", "SPD_", "MIS_", "MAN_RHO0",
-                                                  "MAN_KHAT0")):
-            return f"{name} cannot change while the maneuver runs"
-        return None
-
-    # -- onboard log ----------------------------------------------------------------------
-    def _log_row(self, row: tuple[float, ...]) -> None:
-        self.last_row = row
-        self.last_row_usec = self.core.last_usec or 0
-        if self.log is not None:
-            self.log.write(row)
-
-    def _open_log(self) -> None:
-        if self.log_dir is None:
-            return
-        self.log_dir.mkdir(parents=True, exist_ok=True)
-        self.log_count += 1
-        path = self.log_dir / f"maneuver_{os.getpid()}_{self.log_count:03d}.bin"
-        meta = {"sysid": self.sysid, "mode": self.mode, "rate_hz": self.rate,
-                "params": self.core.values}
-        self.log = LogWriter(path, meta)
-
-    def _close_log(self) -> None:
-        if self.log is not None:
-            path = self.log.close()
-            self.statustext(f"log {path.name} {self.log.rows} rows", M.MAV_SEVERITY_INFO)
-            self.log = None
-
-    # -- commands -------------------------------------------------------------------------
-    def _ack(self, link: UdpLink, addr: Addr, cmd: int, result: int, msg=None) -> None:
-        link.send(M.MAVLink_command_ack_message(cmd, result, 0, 0, msg.get_srcSystem() if msg
-                                                else 0, msg.get_srcComponent() if msg else 0),
-                  addr)
-
-    def handle_command(self, msg: M.MAVLink_command_long_message, link: UdpLink,
-                       addr: Addr) -> None:
-        if msg.target_system not in (0, self.sysid) or msg.target_component not in (0, 1):
-            return
-        cmd = msg.command
-        ok, denied = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED
-        if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
-            if msg.param1 not in (0.0, 1.0):
-                self.statustext(f"arm/disarm refused: param1 must be 1 or 0, got {msg.param1:g}")
-                return self._ack(link, addr, cmd, denied, msg)
-            if msg.param1 == 1.0:
-                reason = self.core.arm()
-                if reason:
-                    self.statustext(reason)
-                    return self._ack(link, addr, cmd, denied, msg)
-                self.statustext("armed", M.MAV_SEVERITY_INFO)
-            else:
-                was = self.core.running
-                self.core.disarm()
-                self._close_log()
-                self.statustext("disarmed" + (": maneuver stopped" if was else ""),
-                                M.MAV_SEVERITY_INFO)
-            return self._ack(link, addr, cmd, ok, msg)
-        if cmd == M.MAV_CMD_MISSION_START:
-            if self.lockstep and not self.plant_alive():
-                self.statustext("start refused: no state from the plant")
-                return self._ack(link, addr, cmd, M.MAV_RESULT_TEMPORARILY_REJECTED, msg)
-            reason = self.core.start()
-            if reason:
-                self.statustext(reason)
-                return self._ack(link, addr, cmd, denied, msg)
-            self._open_log()
-            self.statustext("maneuver started", M.MAV_SEVERITY_INFO)
-            return self._ack(link, addr, cmd, ok, msg)
-        if cmd == M.MAV_CMD_DO_PAUSE_CONTINUE:
-            if msg.param1 not in (0.0, 1.0):
-                self.statustext(f"pause/continue refused: param1 must be 0 or 1, got "
-                                f"{msg.param1:g}")
-                return self._ack(link, addr, cmd, denied, msg)
-            pause = msg.param1 == 0.0
-            reason = self.core.pause() if pause else self.core.resume()
-            if reason:
-                self.statustext(reason)
-                return self._ack(link, addr, cmd, denied, msg)
-            self.statustext("paused: holding on the path" if pause else "continuing",
-                            M.MAV_SEVERITY_INFO)
-            return self._ack(link, addr, cmd, ok, msg)
-        if cmd == M.MAV_CMD_NAV_LAND:
-            reason = self.core.land()
-            if reason:
-                self.statustext(reason)
-                return self._ack(link, addr, cmd, denied, msg)
-            self.statustext(self._landing_text(), M.MAV_SEVERITY_INFO)
-            return self._ack(link, addr, cmd, ok, msg)
-        if cmd == M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
-            if _param_int(msg.param1) != 1:
-                self.statustext("only reboot (param1 = 1) is supported")
-                return self._ack(link, addr, cmd, M.MAV_RESULT_UNSUPPORTED, msg)
-            if self.core.armed:
-                self.statustext("reboot refused: disarm first")
-                return self._ack(link, addr, cmd, denied, msg)
-            self._ack(link, addr, cmd, ok, msg)
-            self.reboot()
-            return None
-        if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            iv = msg.param2 if math.isfinite(msg.param2) else None
-            good = iv is not None and self.sched[id(link)].set_interval(
-                _param_int(msg.param1), iv)
-            return self._ack(link, addr, cmd, ok if good else denied, msg)
-        if cmd == M.MAV_CMD_REQUEST_MESSAGE or cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            mid = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if cmd != M.MAV_CMD_REQUEST_MESSAGE \
-                else _param_int(msg.param1)
-            out = self._one_shot(mid)
-            self._ack(link, addr, cmd, ok if out else denied, msg)
-            for m in out:
-                link.send(m, addr)
-            return None
-        return self._ack(link, addr, cmd, M.MAV_RESULT_UNSUPPORTED, msg)
+    def maneuver_ended(self) -> None:
+        closed = self.logger.close()
+        if closed is not None:
+            self.statustext(f"log {closed[0].name} {closed[1]} rows", Severity.INFO)
 
     def reboot(self) -> None:
         """Restart the firmware in place: re-read the persisted parameters, reset the core."""
-        self.statustext("rebooting: parameters re-read from storage", M.MAV_SEVERITY_INFO)
-        self._close_log()
-        self.params = ParamServer(self.params.store_path, self.sysid, 1, send=self._send_to,
-                                  on_change=self._params_changed)
-        self.params.locked = self._param_locked
+        self.statustext("rebooting: parameters re-read from storage", Severity.INFO)
+        self.maneuver_ended()
         plan = self.core.mission
-        self.core = FirmwareCore(self.params.values, self.rate, log_row=self._log_row,
-                                 notify=self.statustext)
+        self._boot()
         self.core.set_mission(plan)  # the mission store survives, as PX4's dataman does
-        self.plant_failsafe = False
-        for sched in self.sched.values():
-            sched.reset_clock()
+        self.gcs.reset_schedules()
 
-    def _one_shot(self, mid: int) -> list[M.MAVLink_message]:
+    def one_shot(self, mid: int) -> list[M.MAVLink_message]:
         if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            caps = (M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-                    | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-                    | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
-            return [M.MAVLink_autopilot_version_message(caps, 0x01000000, 0, 0, 0, [0] * 8,
-                                                        [0] * 8, [0] * 8, 0, 0, self.sysid)]
+            return [M.MAVLink_autopilot_version_message(CAPABILITIES, 0x01000000, 0, 0, 0,
+                                                        [0] * 8, [0] * 8, [0] * 8, 0, 0,
+                                                        self.sysid)]
         if mid == streams.HEARTBEAT:
             return [self.heartbeat()]
         if mid in streams.STREAMABLE:
-            return streams.build(mid, self, self.time_boot_ms())
+            return streams.build(mid, self._snapshot(), self.time_boot_ms())
         return []
 
-    # -- receive --------------------------------------------------------------------------
-    def handle_gcs(self, link: UdpLink, now: float, deadline: float | None = None) -> None:
-        msgs = link.recv(now, GCS_BATCH, deadline)
-        if msgs and (not link.signing or any(m.get_signed() for m, _ in msgs)):
-            self._gcs_heard(now)  # with signing, only a signed message proves the link
-        while link.new_peers:  # greet a new ground station with a HEARTBEAT before answering
-            link.send(self.heartbeat(), link.new_peers.pop())
-        while link.notices:  # the first refusal of each kind by signing on this link
-            self.statustext(link.notices.pop(0))
-        for msg, addr in msgs:
-            self._addr_link[addr] = link
-            mtype = msg.get_type()
-            try:
-                if mtype == "COMMAND_LONG":
-                    self.handle_command(msg, link, addr)
-                elif mtype.startswith("PARAM_"):
-                    self.params.handle(msg, addr, now)
-                elif mtype.startswith("MISSION_"):
-                    self.missions.handle(msg, addr, now)
-            except Exception as e:  # noqa: BLE001 - the firmware never dies of a message
-                link.stats.drop(f"handler-{type(e).__name__}")
-                self.handler_errors += 1
-                if self.handler_errors <= 3:
-                    self.statustext(f"{mtype} dropped: {type(e).__name__}: {e}")
+    # -- parameters and the log -----------------------------------------------------------
+    def _params_changed(self, values: dict[str, float]) -> None:
+        self.core.set_params(values)
 
-    def handle_plant(self, now: float) -> None:
-        plant = self.plant
-        remote = plant.remote
-        for data, addr in plant.recv_datagrams():
-            if addr != remote:  # only the bridge at --plant drives the firmware's clock
-                plant.stats.drop("stranger")
-                continue
-            lean = wire.decode_odometry(plant, data)  # the hot path: one plain ODOMETRY
-            if lean is not None:
-                plant.heard(addr, now)
-                self._on_odometry(lean[0], lean[1], now)
-                continue
-            msgs = plant.decode_datagram(data)  # anything else: the full parser
-            if msgs:
-                plant.heard(addr, now, len(msgs))
-            for msg in msgs:
-                if msg.get_msgId() == wire.ODOMETRY_ID:
-                    self._on_odometry(msg.time_usec, wire.measurement_from_odometry(msg), now)
+    def _param_locked(self, name: str) -> str | None:
+        return self.core.param_locked(name)
 
-    def _on_odometry(self, time_usec: int, meas, now: float) -> None:
-        if meas is None:
-            self.plant.stats.drop("bad-odometry")
-            return
-        if self.lockstep:
-            self.plant_seen = now
-            self.step(time_usec, meas)
-            return
-        # real time: keep the newest state; an older one is a late (reordered) datagram,
-        # unless time went back a long way (a restarted plant)
-        age = self._newest_usec - time_usec
-        if 0 <= age <= LATE_WINDOW_US:
-            if age == 0:
-                self.core.c.duplicates += 1
-            else:
-                self.core.c.late += 1
-            return
-        self.plant_seen = now
-        self._newest_usec = time_usec
-        self._newest = (time_usec, meas)
-        if self.plant_failsafe:
-            self._plant_back()
+    def _log_row(self, row: tuple[float, ...]) -> None:
+        self.last_row = row
+        self.last_row_usec = self.core.last_usec or 0
+        self.logger.write(row)
 
-    def step(self, time_usec: int, meas) -> None:
-        """One control step at firmware time time_usec [us]; reply to the plant; stream."""
+    # -- telemetry ------------------------------------------------------------------------
+    def time_boot_ms(self) -> int:
+        return int(self.fw_time * 1000) & 0xFFFFFFFF
+
+    def dropped_total(self) -> int:
+        return self.plant.stats.rx_dropped + self.gcs.dropped()
+
+    def _snapshot(self) -> streams.Snapshot:
         core = self.core
-        was_running = core.running
-        u, tau = core.on_state(time_usec, meas)
-        plant = self.plant
-        if self.lockstep and time_usec == self._answered_usec:
-            # a duplicate (a resend, or a duplicated datagram): the very answer it had, even if
-            # the vehicle was armed or started since; answering it with the new flags would
-            # make the plant integrate this frame with the old output (docs/faults.md)
-            answer = self._answer
-        else:
-            answer = wire.encode_actuators(
-                plant, time_usec if self.lockstep else self._fw_usec(), u, tau, core.armed,
-                core.running, self.lockstep)
-            self._answer, self._answered_usec = answer, time_usec
-        plant.send_bytes(answer)
-        if core.reached:
-            self._mission_progress()
-        if was_running and not core.running:
-            self._close_log()
-        if self.lockstep:
-            d = time_usec / 1e6 - self.fw_time
-            if 0.0 < d <= 1.0:  # simulated time passed (a bigger jump is a new plant's clock)
-                self.gcs_silence_fw += d
-            self.fw_time = time_usec / 1e6
-        self._check_gcs()
-        self.stream(self.fw_time)
+        fc = self.plant.clock.c
+        rx = self.plant.stats.rx_datagrams + self.gcs.received()
+        dropped = self.dropped_total()
+        return streams.Snapshot(
+            status=core.status(), meas=core.meas, ev=core.ev if core.running else None,
+            st=core.st, thrust_max=core.cfg.limits.thrust_max, plant_alive=self.plant_alive(),
+            load_permille=self.loop.load_permille, dropped=dropped,
+            drop_rate_permyriad=int(10000 * dropped / rx) if rx else 0, missed=fc.missed,
+            duplicates=fc.duplicates, resets=fc.resets, overruns=self.loop.overruns,
+            sat_count=sum(core.controller.c.saturations.values()), lockstep=self.lockstep,
+            jitter_us=self.loop.jitter_window_max, row=self.last_row,
+            row_usec=self.last_row_usec)
 
-    def _fw_usec(self) -> int:
-        return int(self.fw_time * 1e6)
-
-    def stream(self, now_fw: float) -> None:
+    def stream(self) -> None:
+        """Send every telemetry stream that is due on the firmware clock."""
         wall = time.monotonic()
-        for link in self.gcs:
-            if not link.peers:
+        snap = None
+        for g in self.gcs.links:
+            if not g.link.peers:
                 continue
-            for mid in self.sched[id(link)].due(now_fw, wall):
-                for m in streams.build(mid, self, self.time_boot_ms()):
-                    link.send_to_peers(m)
+            due = g.sched.due(self.fw_time, wall)
+            if not due:
+                continue
+            if snap is None:
+                snap = self._snapshot()
+            for mid in due:
+                for m in streams.build(mid, snap, self.time_boot_ms()):
+                    g.link.send_to_peers(m)
+        if snap is not None and not self.lockstep:
+            self.loop.jitter_window_max = 0.0  # reported: a new window starts
 
-    # -- wall-clock housekeeping -----------------------------------------------------------
     def housekeeping(self, now: float) -> None:
+        """1 Hz of wall time: HEARTBEAT to the plant and every ground station, peers, load."""
         hb = self.heartbeat()
-        self.plant.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4,
-                                                    hb.base_mode, hb.custom_mode,
-                                                    hb.system_status, 3))
-        for link in self.gcs:
-            for addr, seen in list(link.peers.items()):
-                if now - seen > PEER_TIMEOUT_S:
-                    del link.peers[addr]
-            link.send_to_peers(hb)
-            if self.missions.count:
-                link.send_to_peers(self.missions.mission_current())
-        span = now - self._busy_since
-        if span > 0:
-            self._load = int(1000 * self._busy / span)
-        self._busy, self._busy_since = 0.0, now
+        self.plant.heartbeat(hb)
+        self.gcs.forget_silent_peers(now)
+        self.gcs.broadcast(hb)
+        if self.missions.server.count:
+            self.gcs.broadcast(self.missions.server.mission_current())
+        self.loop.take_load(now)
 
-    # -- link failsafes --------------------------------------------------------------------
+    # -- the plant ------------------------------------------------------------------------
+    def _plant_step(self, time_usec: int, meas) -> ActuatorOutputs:
+        """Lockstep: one control step for a new frame; the answer the plant link sends."""
+        core = self.core
+        wrench = core.step(time_usec, meas)
+        d = time_usec / 1e6 - self.fw_time
+        if 0.0 < d <= 1.0:  # simulated time passed (a bigger jump is a new plant's clock)
+            self.gcs_silence_fw += d
+        self.fw_time = time_usec / 1e6
+        return ActuatorOutputs(time_usec, wrench, core.armed, core.running, True)
+
+    def _plant_reset(self) -> None:
+        self.core.plant_reset()
+
+    def _after_step(self) -> None:
+        """What follows a control step: mission progress, the log of a maneuver that ended,
+        the ground-station failsafe, telemetry."""
+        self.missions.report_progress()
+        if self.logger.log is not None and not self.core.running:
+            self.maneuver_ended()
+        self._check_gcs()
+        self.stream()
+
+    def _realtime_step(self, fw_usec: int) -> None:
+        core = self.core
+        if core.commander.failsafe:
+            wrench = core.failsafe_hold()
+        elif self.plant.newest is not None:
+            wrench = core.step(fw_usec, self.plant.newest[1])
+        else:
+            self._check_gcs()
+            self.stream()
+            return
+        self.plant.send(ActuatorOutputs(fw_usec, wrench, core.armed, core.running, False))
+        self._after_step()
+
     def _plant_lost(self) -> None:
-        self.plant_failsafe = True
         self.core.failsafe_hold()
         self.statustext("plant link lost: failsafe (controller frozen, hover thrust, no "
-                        "torque)", M.MAV_SEVERITY_CRITICAL)
-        hb = self.heartbeat()
-        for link in self.gcs:
-            link.send_to_peers(hb)
+                        "torque)", Severity.CRITICAL)
+        self.gcs.broadcast(self.heartbeat())
 
     def _plant_back(self) -> None:
-        self.plant_failsafe = False
         self.core.failsafe_clear()
-        self.statustext("plant link back: continuing", M.MAV_SEVERITY_NOTICE)
+        self.statustext("plant link back: continuing", Severity.NOTICE)
 
-    def _failsafe_tick(self) -> None:
-        """Real time, plant link lost: send the failsafe output instead of a control step."""
-        u, tau = self.core.failsafe_hold()
-        self.plant.send_bytes(wire.encode_actuators(self.plant, self._fw_usec(), u, tau,
-                                                    self.core.armed, self.core.running, False))
-        self._check_gcs()
-        self.stream(self.fw_time)
-
+    # -- the ground-station failsafe ------------------------------------------------------
     def _gcs_heard(self, now: float) -> None:
-        self.gcs_heard = True
+        self.gcs_heard_ever = True
         self.gcs_heard_wall = now
         self.gcs_silence_fw = 0.0
-        if self.gcs_lost:
-            self.gcs_lost = False
-            held, self.gcs_held = self.gcs_held, False
-            self.statustext("ground station link back" + (
-                ": still landing" if self.core.descent is not None else
-                ": still holding, MAV_CMD_DO_PAUSE_CONTINUE continues" if held and
-                self.core.paused else ""), M.MAV_SEVERITY_NOTICE)
+        self.core.gcs_back()
 
     def gcs_silence(self, now: float) -> float:
         """Seconds without a ground-station message: firmware clock (simulated) in lockstep,
@@ -537,43 +315,28 @@ class Firmware:
         return self.gcs_silence_fw if self.lockstep else now - self.gcs_heard_wall
 
     def _check_gcs(self) -> None:
-        if (self.gcs_timeout <= 0.0 or self.gcs_lost or not self.gcs_heard
+        if (self.gcs_timeout <= 0.0 or self.core.commander.gcs_lost or not self.gcs_heard_ever
                 or self.gcs_silence(time.monotonic()) <= self.gcs_timeout):
             return
-        self.gcs_lost = True
-        core = self.core
-        if not core.running:
-            self.statustext("ground station link lost (no maneuver running)")
-            return
-        action = self.gcs_loss_action
-        at = f"t = {core.t:.3f} s"
-        if action == "continue":
-            self.statustext(f"ground station link lost: continuing the maneuver ({at})")
-            return
-        if action == "land":
-            if core.descent is None and core.land() is None:
-                self.statustext(f"ground station link lost: {self._landing_text()} ({at})",
-                                M.MAV_SEVERITY_CRITICAL)
-            return
-        if not core.paused:
-            core.pause()
-            self.gcs_held = True
-        self.statustext(f"ground station link lost: holding on the path ({at})",
-                        M.MAV_SEVERITY_CRITICAL)
+        self.core.gcs_lost(self.gcs_loss_action)
 
-    def _landing_text(self) -> str:
-        v = self.core.values
-        return (f"landing: descending at {v['LND_SPEED']:g} m/s to LND_ALT = "
-                f"{v['LND_ALT']:g} m")
+    # -- receive --------------------------------------------------------------------------
+    def handle_gcs(self, msg: M.MAVLink_message, g: GcsLink, addr: Addr, now: float) -> None:
+        mtype = msg.get_type()
+        try:
+            if mtype == "COMMAND_LONG":
+                self.commands.handle(msg, g, addr)
+            elif mtype.startswith("PARAM_"):
+                self.params.handle(msg, addr, now)
+            elif mtype.startswith("MISSION_"):
+                self.missions.server.handle(msg, addr, now)
+        except Exception as e:  # noqa: BLE001 - the firmware never dies of a message
+            g.link.stats.drop(f"handler-{type(e).__name__}")
+            self.handler_errors += 1
+            if self.handler_errors <= 3:
+                self.statustext(f"{mtype} dropped: {type(e).__name__}: {e}")
 
-    # -- loops ----------------------------------------------------------------------------
-    def run(self) -> None:
-        if self.lockstep:
-            self._run_lockstep()
-        else:
-            self._run_realtime()
-
-    def _poll(self, timeout: float, now: float, deadline: float | None = None) -> None:
+    def _poll(self, timeout: float, deadline: float | None = None) -> None:
         """Wait up to ``timeout`` [s] for datagrams and handle them: the plant's first, then
         the ground stations' (decoded until ``deadline`` [s monotonic], the next real-time
         tick; shed after it)."""
@@ -584,12 +347,21 @@ class Firmware:
         if not ready:
             return
         t0 = time.monotonic()
-        if self.plant.sock in ready:
-            self.handle_plant(t0)
-        for g in self.gcs:
-            if g.sock in ready:
-                self.handle_gcs(g, t0, deadline)
-        self._busy += time.monotonic() - t0
+        if self._socks[0] in ready and self.plant.receive(t0):
+            if self.lockstep:
+                self._after_step()
+            elif self.core.commander.failsafe:
+                self._plant_back()
+        for msg, g, addr in self.gcs.receive(ready, t0, deadline):
+            self.handle_gcs(msg, g, addr, t0)
+        self.loop.busy += time.monotonic() - t0
+
+    # -- loops ----------------------------------------------------------------------------
+    def run(self) -> None:
+        if self.lockstep:
+            self._run_lockstep()
+        else:
+            self._run_realtime()
 
     def _services(self, now: float, next_hk: float) -> float:
         """Wall-clock work of both loops: 1 Hz housekeeping, parameter and mission protocol
@@ -598,27 +370,26 @@ class Firmware:
             self.housekeeping(now)
             next_hk = now + 1.0
         self.params.tick(now)
-        self.missions.tick(now)
+        self.missions.server.tick(now)
         return next_hk
+
+    def _wait_slice(self, until: float) -> float:
+        """How long one select may sleep: short while a parameter list streams."""
+        return 0.002 if self.params.streaming() else min(0.05, until)
 
     def _run_lockstep(self) -> None:
         next_hk = time.monotonic()
         while not self.stop_requested:
             now = time.monotonic()
             next_hk = self._services(now, next_hk)
-            timeout = 0.002 if self.params_busy() else min(0.05, next_hk - now)
-            self._poll(timeout, now)
-
-    def params_busy(self) -> bool:
-        return self.params.streaming()
+            self._poll(self._wait_slice(next_hk - now))
 
     def _run_realtime(self) -> None:
         period = 1.0 / self.rate
-        self._newest = None
         start = time.monotonic()
         next_tick = start + period
         next_hk = start
-        prev_tick = None
+        prev_tick: float | None = None
         while not self.stop_requested:
             now = time.monotonic()
             next_hk = self._services(now, next_hk)
@@ -626,83 +397,50 @@ class Firmware:
                 # sleep in select() until shortly before the tick, then poll without sleeping:
                 # waking a sleeping process costs tens of microseconds of jitter here
                 wait = next_tick - now - self.spin
-                self._poll(min(wait, 0.002 if self.params_busy() else 0.05) if wait > 0.0
-                           else 0.0, now, next_tick - TICK_MARGIN_S)
+                self._poll(self._wait_slice(wait) if wait > 0.0 else 0.0,
+                           next_tick - TICK_MARGIN_S)
                 continue
-            # the tick: period error and overruns, then one step with the newest state
-            late = now - next_tick
             if prev_tick is not None:
-                err_us = (now - prev_tick - period) * 1e6
-                self.jitter_us.append(err_us)
-                a = abs(err_us)
-                if a > self.jitter_window_max:
-                    self.jitter_window_max = a
+                self.loop.period((now - prev_tick - period) * 1e6)
             prev_tick = now
+            late = now - next_tick
             if late > period:
-                self.overruns += int(late // period)
+                self.loop.overruns += int(late // period)
                 next_tick = now + period
             else:
                 next_tick += period
             self.fw_time = now - start
-            if self.plant_failsafe and not self.core.running:  # disarmed meanwhile
-                self.plant_failsafe = False
-                self.core.failsafe_clear()
-            elif (not self.plant_failsafe and self.core.running
-                  and now - self.plant_seen > self.plant_timeout):
+            core = self.core
+            if (not core.commander.failsafe and core.running
+                    and now - self.plant.seen > self.plant_timeout):
                 self._plant_lost()
-            if self.plant_failsafe:
-                self._failsafe_tick()
-            elif self._newest is not None:
-                self.step(self._fw_usec(), self._newest[1])
-            else:
-                self._check_gcs()
-                self.stream(self.fw_time)
-            self._poll(0.0, now)
+            self._realtime_step(int(self.fw_time * 1e6))
+            self._poll(0.0)
 
+    # -- exit -----------------------------------------------------------------------------
     def summary(self) -> str:
-        c = self.core.c
-        sat = ", ".join(f"{k} {v}" for k, v in c.saturations.items() if v) or "none"
-        parts = [f"fcu: {self.mode} exit: frames {c.frames}, steps {c.steps}, duplicates "
-                 f"{c.duplicates}, resets {c.resets}, missed {c.missed}, late {c.late}, "
-                 f"dropped {self.dropped_total()}, non-finite {c.nonfinite}, failsafes "
-                 f"{c.failsafes}, saturations: {sat}"]
+        core = self.core
+        fc = self.plant.clock.c
+        cc = core.controller.c
+        sat = ", ".join(f"{k} {v}" for k, v in cc.saturations.items() if v) or "none"
+        parts = [f"fcu: {self.mode} exit: frames {fc.frames}, steps {cc.steps}, duplicates "
+                 f"{fc.duplicates}, resets {fc.resets}, missed {fc.missed}, late {fc.late}, "
+                 f"dropped {self.dropped_total()}, non-finite {cc.nonfinite}, failsafes "
+                 f"{core.failsafes}, saturations: {sat}"]
         if not self.lockstep:
-            js = sorted(abs(x) for x in self.jitter_us)
-            if js:
-                p = lambda q: js[min(len(js) - 1, int(q * (len(js) - 1)))]  # noqa: E731
-                parts.append(f"overruns {self.overruns}, period error p50 {p(0.5):.0f} us, "
-                             f"p99 {p(0.99):.0f} us, max {js[-1]:.0f} us")
+            jitter = self.loop.percentiles()
+            if jitter:
+                parts.append(jitter)
         if self.signing:
-            st = [g.stats for g in self.gcs]
-            parts.append(f"signing refused: unsigned {sum(x.rejected_unsigned for x in st)}, "
-                         f"bad signature {sum(x.rejected_bad_signature for x in st)}, replay "
-                         f"{sum(x.rejected_replay for x in st)}")
+            parts.append(self.gcs.signing_summary())
         return "; ".join(parts)
 
     def close(self) -> None:
         if self.core.running:
             self.core.stop()
-        self._close_log()
-        for link in [self.plant, *self.gcs]:
-            link.close()
-
-
-def add_failsafe_options(ap: argparse.ArgumentParser) -> None:
-    """The link-failsafe options (``--plant-timeout --gcs-timeout --gcs-loss-action``), shared by
-    ``fcu`` and ``gcs sitl`` so both parse the same values the same way."""
-    ap.add_argument("--plant-timeout", type=bounded("--plant-timeout", 0.0, 3600.0, lo_open=True,
-                                                    unit="s"),
-                    default=PLANT_TIMEOUT_S, metavar="S",
-                    help="no state for S wall seconds = plant link lost (health; failsafe in "
-                         f"real time; default {PLANT_TIMEOUT_S:g})")
-    ap.add_argument("--gcs-timeout", type=bounded("--gcs-timeout", 0.0, 3600.0,
-                                                  unit="s"),
-                    default=0.0, metavar="S",
-                    help="no ground-station message for S seconds (simulated in lockstep) = "
-                         "link lost (default 0 = off)")
-    ap.add_argument("--gcs-loss-action", choices=GCS_LOSS_ACTIONS, default="hold",
-                    help="what a lost ground-station link does to a running maneuver "
-                         "(default hold)")
+        self.maneuver_ended()
+        self.plant.close()
+        self.gcs.close()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -776,10 +514,8 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    here = fw.plant.address
-    print(f"fcu: sysid {args.sysid}, {args.mode} at {args.rate:g} Hz, plant "
-          f"{args.plant[0]}:{args.plant[1]} (from {here[0]}:{here[1]}), gcs "
-          f"{args.bind}:{args.gcs_port}, api {args.bind}:{args.api_port}"
+    print(f"fcu: sysid {args.sysid}, {args.mode} at {args.rate:g} Hz, {fw.plant.describe()}, "
+          f"gcs {args.bind}:{args.gcs_port}, api {args.bind}:{args.api_port}"
           + (", signing required" if key is not None else "")
           + (f", on CPU {args.cpu}" if args.cpu is not None else "")
           + (f", SCHED_FIFO {args.rt_priority}" if args.rt_priority and not fw.lockstep

@@ -1,8 +1,11 @@
 """The parameter table: every gain, limit, path term, speed-profile and yaw-reference value.
 
 This is the one table that the firmware, the scenario loader, the docs and the ground station
-read. Each row has a MAVLink name (at most 16 characters), a unit, a default, an allowed range,
-a scenario key (where the value sits in a scenario TOML file) and a meaning.
+read, and the only place parameter defaults live. It is data and range checks only: what the
+values mean to the controller is built by fcu.modules.controller.config_from_params, the path
+by fcu.modules.navigator.param_path. Each row has a MAVLink name (at most 16 characters), a
+unit, a default, an allowed range, a scenario key (where the value sits in a scenario TOML
+file) and a meaning.
 
 The path r_d(rho) is stored as, per axis X/Y/Z, a constant ``PTH_<A>_C0`` plus up to
 ``MAX_TERMS`` terms ``a * f(b * rho + c)``: ``PTH_<A><i>_F`` (function code, see
@@ -247,72 +250,3 @@ def markdown_table() -> str:
             f"| `{p.key}` | {p.meaning} |"
         )
     return "\n".join(lines) + "\n"
-
-
-def controller_config(values: dict[str, float]):
-    """Build a ControllerConfig from ``{name: value}``; missing names take their defaults."""
-    from fcu.control import ControllerConfig, Gains, Limits, SpeedProfile, YawReference
-    from fcu.reference.path import Axis, Path, Term
-
-    v = defaults()
-    v.update(values)
-    axes = []
-    for axis in AXES:
-        A = axis.upper()
-        terms = []
-        for n in range(1, MAX_TERMS + 1):
-            code = int(v[f"PTH_{A}{n}_F"])
-            if code == 0:
-                continue
-            terms.append(Term(FUNCTION_NAMES[code], float(v[f"PTH_{A}{n}_A"]),
-                              float(v[f"PTH_{A}{n}_B"]), float(v[f"PTH_{A}{n}_C"])))
-        axes.append(Axis(float(v[f"PTH_{A}_C0"]), tuple(terms)))
-    return ControllerConfig(
-        path=Path(*axes),
-        speed=SpeedProfile(SPEED_MODE_NAMES[int(v["SPD_MODE"])], v["SPD_AMP"], v["SPD_OMEGA"],
-                           v["SPD_PHASE"], v["SPD_BIAS"]),
-        yaw=YawReference(v["YAW_AMP"], v["YAW_OMEGA"], v["YAW_PHASE"], v["YAW_BIAS"]),
-        gains=Gains(c1=v["MAN_C1"], c2=v["MAN_C2"], c3=v["MAN_C3"], c4=v["MAN_C4"],
-                    d1=v["MAN_D1"], lam=v["MAN_LAMBDA"], gamma=v["MAN_GAMMA"], p=v["MAN_P"],
-                    kappa2=v["MAN_KAPPA2"], kappa3=v["MAN_KAPPA3"]),
-        limits=Limits(k_hat_min=v["LIM_KHAT_MIN"], k_hat_max=v["LIM_KHAT_MAX"],
-                      thrust_min=v["LIM_THR_MIN"], thrust_max=v["LIM_THR_MAX"],
-                      tilt_max=v["LIM_TILT"], theta_max=v["LIM_THETA"], fz_min=v["LIM_FZ_MIN"]),
-        J=(v["MAN_JXX"], v["MAN_JYY"], v["MAN_JZZ"]),
-        g=v["MAN_G"],
-    )
-
-
-def path_problem(values: dict[str, float]) -> str | None:
-    """Assumption 1 check: a reason if |r_d^rho| can fall below PTH_MIN_DRHO where v_s divides
-    by it (speed mode), over rho in [rho0 - PTH_CHK_SPAN, rho0 + PTH_CHK_SPAN]; else None."""
-    from fcu.reference.path import min_tangent_norm
-
-    v = defaults()
-    v.update(values)
-    if SPEED_MODE_NAMES[int(v["SPD_MODE"])] != "speed":
-        return None
-    cfg = controller_config(v)
-    rho0, span = v["MAN_RHO0"], v["PTH_CHK_SPAN"]
-    bound, where = min_tangent_norm(cfg.path, rho0 - span, rho0 + span)
-    if bound < v["PTH_MIN_DRHO"]:
-        return (f"|r_d^rho| may fall to {max(bound, 0.0):.3g} (near rho={where:.4g}), below "
-                f"PTH_MIN_DRHO={v['PTH_MIN_DRHO']:g}, but the speed mode divides v_s by it")
-    return None
-
-
-def path_flyability(values: dict[str, float]) -> str | None:
-    """Flyability of the PTH_ path with the SPD_ profile (fcu.reference.flyability): a reason if
-    its feed-forward demand over rho in [MAN_RHO0 - PTH_CHK_SPAN, MAN_RHO0 + PTH_CHK_SPAN] and
-    one period of the speed profile needs more tilt than LIM_TILT, more thrust than LIM_THR_MAX
-    (mass 1/MAN_KHAT0) or mu_dz + g below LIM_FZ_MIN; else None. Call after ``path_problem``
-    (Assumption 1) has passed."""
-    from fcu.reference.flyability import flyability_problem
-
-    v = defaults()
-    v.update(values)
-    cfg = controller_config(v)
-    rho0, span = v["MAN_RHO0"], v["PTH_CHK_SPAN"]
-    lim = cfg.limits
-    return flyability_problem(cfg.path, cfg.speed, rho0 - span, rho0 + span, cfg.g,
-                              1.0 / v["MAN_KHAT0"], lim.tilt_max, lim.thrust_max, lim.fz_min)

@@ -101,7 +101,7 @@ def control_step_us(duration: float) -> dict[str, float]:
     The loop is the one ``gcs simulate`` flies (the firmware's controller configuration, the
     plant integrated with the held command); only the step call is inside the clock.
     """
-    from fcu.control import Measurement, initial_state, step
+    from fcu.control import initial_state, step
     from fcu.modules.core import FirmwareCore
     from sim_bridge.plant import rk4_step
     from sim_bridge.scenario import load_scenario
@@ -109,6 +109,7 @@ def control_step_us(duration: float) -> dict[str, float]:
     sc = load_scenario("paper")
     core = FirmwareCore(sc.params, sc.rate)
     cfg = core.cfg
+    ref = core.navigator.reference
     st = initial_state(core.values["MAN_KHAT0"], core.values["MAN_RHO0"])
     dt_us = int(round(1e6 / sc.rate))
     dt = dt_us / 1e6
@@ -117,9 +118,9 @@ def control_step_us(duration: float) -> dict[str, float]:
     clock = time.perf_counter_ns
     samples = []
     for k in range(n):
-        m = Measurement(s[0:3], s[3:6], s[6:9], s[9:12])
+        m = s.measurement()
         a = clock()
-        st, ev = step(cfg, st, m, k * dt, dt)
+        st, ev = step(cfg, ref, st, m, k * dt, dt)
         samples.append(clock() - a)
         s = rk4_step(s, ev.u, ev.tau, sc.plant, dt)
     samples.sort()
@@ -209,15 +210,16 @@ def sitl_flight(duration: float, rate: float | None = None) -> tuple[float, floa
     """Fly ``gcs sitl paper`` in lockstep at ``rate`` [Hz] (default: the scenario's) for
     ``duration`` simulated s on free ports; return (control steps per second, real-time
     factor) of the flight phase."""
-    from groundstation.sitl import Ports, fly, lockstep_cpu
+    from groundstation.launcher import Ports, lockstep_cpu
+    from groundstation.sitl import Flight, fly
     from sim_bridge.scenario import load_scenario
 
     sc = load_scenario("paper")
     rate = sc.rate if rate is None else rate
     plant, gcs, api = free_ports(3)
     with tempfile.TemporaryDirectory(prefix="gcs-bench-") as d:
-        res = fly(sc, "paper", Path(d), duration, rate, False, Ports(plant, gcs, api),
-                  cpu=lockstep_cpu(0))  # as gcs sitl flies it
+        res = fly(Flight(sc, "paper", Path(d), duration, rate, False, Ports(plant, gcs, api),
+                         cpu=lockstep_cpu(0)))  # as gcs sitl flies it
     dt_us = int(round(1e6 / rate))
     steps = duration * 1e6 / dt_us  # frames of simulated time flown
     return steps / res["wall"], duration / res["wall"]
@@ -243,26 +245,6 @@ class _Reader(threading.Thread):
             self.error = e
 
 
-def _upload_scenario(client, sc) -> None:
-    """The scenario's parameters (those that differ) and mission, as ``fly`` uploads them."""
-    from groundstation.client.mission import upload_mission
-    from groundstation.client.vehicle import ClientError
-    from groundstation.sitl import _same
-
-    current = client.param_list()
-    refused = []
-    for name, value in sc.params.items():
-        if name in current and _same(current[name], value):
-            continue
-        ok, echoed, reason = client.param_set(name, value)
-        if not ok:
-            refused.append(f"{name}: {reason or f'echo {echoed!r}'}")
-    if refused:
-        raise ClientError("upload refused: " + "; ".join(refused))
-    if sc.waypoints:
-        upload_mission(client, sc.mission_items())
-
-
 def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
     """Fly the paper in real time at ``rate`` Hz for ``seconds`` of wall time with two
     ground-station clients streaming at 50 Hz; the firmware's period error and overruns.
@@ -271,8 +253,9 @@ def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
     received on each link [Hz] and the firmware's CPU use while flying (fraction of one CPU).
     """
     from fcu.modules.gcs import streams
+    from groundstation.client.upload import upload_scenario
     from groundstation.client.vehicle import ClientError, VehicleClient
-    from groundstation.sitl import ProcessDied, _spawn, stop_children, wait_for_vehicle
+    from groundstation.launcher import ProcessDied, spawn, stop_children, wait_for_vehicle
     from sim_bridge.scenario import load_scenario
 
     sc = load_scenario("paper")
@@ -284,11 +267,11 @@ def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
         stop = threading.Event()
         readers: list[_Reader] = []
         try:
-            children.append(_spawn("sim-bridge", [
+            children.append(spawn("sim-bridge", [
                 "-m", "sim_bridge.bridge", "paper", "--port", str(plant), "--rate", f"{rate:g}",
                 "--realtime", "--quiet", "--rt-priority", str(RT_PRIORITY)],
                 out / "sim-bridge.log"))
-            fcu = _spawn("fcu", [
+            fcu = spawn("fcu", [
                 "-m", "fcu.app", "--mode", "realtime", "--rate", f"{rate:g}", "--plant",
                 f"127.0.0.1:{plant}", "--gcs-port", str(gcs), "--api-port", str(api),
                 "--params", str(out / "fcu.params"), "--log-dir", str(out / "logs"),
@@ -305,7 +288,9 @@ def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
             for c in clients:
                 wait_for_vehicle(c, alive)
             main = clients[0]
-            _upload_scenario(main, sc)
+            res, _ = upload_scenario(main, sc)
+            if not res.ok:
+                raise ClientError("upload refused: " + res.refusals())
             for c in clients:
                 for mid in streams.DEFAULT_INTERVALS:
                     if c.set_message_interval(mid, STREAM_INTERVAL_US) != 0:
@@ -378,7 +363,7 @@ def run(plan: Plan) -> tuple[dict, dict]:
     sim = simulate_rtf(plan.simulate_s, plan.repeats)
     detail["simulate_runs"] = sim
 
-    from groundstation.sitl import lockstep_cpu
+    from groundstation.launcher import lockstep_cpu
 
     _log(f"UDP ping-pong: {plan.repeats} x {plan.pingpong_s:g} s, both processes on one CPU "
          "(as the lockstep pair), then once unpinned")
@@ -457,7 +442,7 @@ def print_table(doc: dict, detail: dict, wall: float) -> None:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     from groundstation.client.vehicle import ClientError
-    from groundstation.sitl import ProcessDied
+    from groundstation.launcher import ProcessDied
 
     if args.scaling:
         from groundstation.scaling import run_scaling

@@ -19,7 +19,7 @@ everything sent with the MAVLink 2 key in FILE, 64 hexadecimal characters, as a 
 with ``fcu --signing-key`` requires for parameter writes, commands and mission uploads; a bad
 file is bad input, exit 2).
 
-Errors: bad input raises ``groundstation.cli.UsageError`` (exit 2, nothing sent); a vehicle that
+Errors: bad input raises ``groundstation.errors.UsageError`` (exit 2, nothing sent); a vehicle that
 does not answer raises ``groundstation.client.vehicle.ClientError`` (exit 1); a refused parameter or
 command is reported and the command returns 1.
 """
@@ -37,75 +37,24 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from fcu.platform.argtypes import hostport, int_range, positive
+from fcu.platform.argtypes import positive
 from fcu.platform.atomic import atomic_copy
 from groundstation.client.vehicle import (
-    DEFAULT_ADDR,
     ClientError,
-    VehicleClient,
     format_value,
     result_name,
     wire_value,
 )
+from groundstation.errors import UsageError
+from groundstation.link_options import common_options, connect, per_try
 
 DEBUG_FLOAT_ARRAY = 350
 MANEUVER_ARRAY = "maneuver"
 MAV_RESULT_ACCEPTED = 0
 MAV_MODE_FLAG_SAFETY_ARMED = 128
-UPLOAD_PASSES = 3  # refused sets are retried while a pass makes progress (order dependencies)
-
-
-def _usage_error(message: str) -> Exception:
-    """A ``groundstation.cli.UsageError`` (imported late: cli imports this module).
-
-    Under ``python -m groundstation.cli`` the running cli is the module ``__main__``, and
-    importing ``groundstation.cli`` would create a second copy with a second UsageError class
-    that ``__main__.main`` does not catch; the running module's class is used then."""
-    main = sys.modules.get("__main__")
-    spec = getattr(main, "__spec__", None)
-    if spec is not None and spec.name == "groundstation.cli" and hasattr(main, "UsageError"):
-        return main.UsageError(message)
-    from groundstation.cli import UsageError
-
-    return UsageError(message)
 
 
 # -- shared helpers -------------------------------------------------------------------------
-def instance_port(sysid: int, base: int = DEFAULT_ADDR[1]) -> int:
-    """The ground-station port of vehicle ``sysid`` in PX4's instance scheme: instance
-    sysid - 1 listens on base + instance (``gcs sitl --vehicles N``)."""
-    return base + sysid - 1
-
-
-def signing_key_from(path: str | Path | None) -> bytes | None:
-    """The key of ``--signing-key FILE`` (None without the option); a bad file is a UsageError
-    naming it (never its content); a file others can read gets a warning on stderr."""
-    if path is None:
-        return None
-    from fcu.mavlink.signing import key_file_warning, load_key
-
-    try:
-        key = load_key(path)
-    except ValueError as e:
-        raise _usage_error(str(e)) from None
-    warning = key_file_warning(path)
-    if warning:
-        print(f"gcs: warning: {warning}", file=sys.stderr)
-    return key
-
-
-def _connect(args: argparse.Namespace, tlog: Any = None) -> VehicleClient:
-    host, port = args.connect if args.connect is not None else (
-        DEFAULT_ADDR[0], instance_port(args.sysid))
-    key = signing_key_from(getattr(args, "signing_key", None))
-    return VehicleClient(host, port, target_system=args.sysid, tlog=tlog, signing_key=key)
-
-
-def _per_try(args: argparse.Namespace) -> float:
-    """Timeout of one attempt of a single request or command (three attempts in all)."""
-    return max(0.1, args.timeout / 3.0)
-
-
 def _known_name(name: str) -> str:
     from fcu.params import BY_NAME
 
@@ -115,7 +64,7 @@ def _known_name(name: str) -> str:
         return name.upper()
     close = difflib.get_close_matches(name.upper(), list(BY_NAME), n=3)
     hint = f" (did you mean {', '.join(close)}?)" if close else ""
-    raise _usage_error(f"unknown parameter {name!r}{hint}; `gcs params` lists them")
+    raise UsageError(f"unknown parameter {name!r}{hint}; `gcs params` lists them")
 
 
 def _parse_value(name: str, text: str) -> float:
@@ -123,69 +72,42 @@ def _parse_value(name: str, text: str) -> float:
     try:
         x = float(text)
     except ValueError:
-        raise _usage_error(f"{name}: value must be a number, got {text!r}") from None
+        raise UsageError(f"{name}: value must be a number, got {text!r}") from None
     if not math.isfinite(x):
-        raise _usage_error(f"{name}: value must be a finite number, got {text!r}")
+        raise UsageError(f"{name}: value must be a finite number, got {text!r}")
     try:
         return wire_value(name, x)
     except ValueError as e:
-        raise _usage_error(str(e)) from None
+        raise UsageError(str(e)) from None
 
 
-def set_many(client: VehicleClient, wanted: Mapping[str, float], current: Mapping[str, float],
-             args: argparse.Namespace, verb: str) -> int:
-    """Set every parameter of ``wanted`` whose value differs from ``current`` (both as the
-    vehicle holds them); refused sets are retried in later passes while a pass makes progress
-    (a change can depend on another, e.g. LIM_KHAT_MIN < LIM_KHAT_MAX). Prints one line per
-    final refusal and a summary; returns the exit code (1 if anything was refused)."""
-    unknown = [n for n in wanted if n not in current]
-    todo = [n for n in wanted if n in current and current[n] != wanted[n]]
-    unchanged = len(wanted) - len(todo) - len(unknown)
-    refused: dict[str, tuple[float, str | None]] = {}
-    done = 0
-    for _ in range(UPLOAD_PASSES):
-        refused = {}
-        for name in todo:
-            ok, echoed, reason = client.param_set(name, wanted[name], timeout=_per_try(args))
-            if ok:
-                done += 1
-            else:
-                refused[name] = (echoed, reason)
-        if not refused or len(refused) == len(todo):
-            break
-        todo = list(refused)
-    for name in unknown:
+def _report_params(res, verb: str, values: Mapping[str, float]) -> int:
+    """Print one line per refusal and a summary; the exit code (1 if anything was refused)."""
+    for name in res.unknown:
         print(f"gcs: refused {name}: the vehicle has no such parameter", file=sys.stderr)
-    for name, (echoed, reason) in refused.items():
-        print(f"gcs: refused {name} = {format_value(wanted[name])}: "
+    for name, (echoed, reason) in res.refused.items():
+        print(f"gcs: refused {name} = {format_value(values[name])}: "
               f"{reason or 'no reason given'} (stays {format_value(echoed)})", file=sys.stderr)
-    bad = len(refused) + len(unknown)
+    bad = len(res.refused) + len(res.unknown)
     tail = f", {bad} refused" if bad else ""
-    print(f"{verb} {done} parameters ({unchanged} unchanged{tail})")
-    return 1 if bad else 0
+    print(f"{verb} {res.changed} parameters ({res.unchanged} unchanged{tail})")
+    return 0 if res.ok else 1
 
 
 # -- upload and param -----------------------------------------------------------------------
 def cmd_upload(args: argparse.Namespace) -> int:
-    """``gcs upload SCENARIO``: make the vehicle's parameters the scenario's."""
+    """``gcs upload SCENARIO``: make the vehicle's parameters the scenario's, then its mission."""
+    from groundstation.client.upload import upload_scenario
     from sim_bridge.scenario import load_scenario
 
     sc = load_scenario(args.scenario)  # ScenarioError (exit 2) before anything is sent
-    wanted = {n: wire_value(n, v) for n, v in sc.params.items()}
-    with _connect(args) as client:
-        current = client.param_list(args.timeout)
-        code = set_many(client, wanted, current, args, "uploaded")
-        if code == 0:  # the mission needs the MIS_ parameters first
-            from groundstation.client.mission import clear_mission, upload_mission
-
-            if sc.waypoints:
-                items = sc.mission_items()
-                upload_mission(client, items)
-                print(f"uploaded a mission of {len(items)} items ({len(sc.waypoints)} "
-                      "waypoints)")
-            else:  # the file's [path] is to be flown: no mission left over from before
-                clear_mission(client)
-        return code
+    with connect(args) as client:
+        res, items = upload_scenario(client, sc, timeout=per_try(args),
+                                     list_timeout=args.timeout)
+    code = _report_params(res, "uploaded", sc.params)
+    if code == 0 and items:
+        print(f"uploaded a mission of {items} items ({len(sc.waypoints)} waypoints)")
+    return code
 
 
 def cmd_mission_upload(args: argparse.Namespace) -> int:
@@ -195,9 +117,9 @@ def cmd_mission_upload(args: argparse.Namespace) -> int:
 
     sc = load_scenario(args.scenario)
     if not sc.waypoints:
-        raise _usage_error(f"{args.scenario} has no [mission] waypoints")
+        raise UsageError(f"{args.scenario} has no [mission] waypoints")
     items = sc.mission_items()
-    with _connect(args) as client:
+    with connect(args) as client:
         upload_mission(client, items)
     print(f"uploaded a mission of {len(items)} items ({len(sc.waypoints)} waypoints)")
     return 0
@@ -209,7 +131,7 @@ def cmd_mission_download(args: argparse.Namespace) -> int:
 
     from groundstation.client.mission import download_mission
 
-    with _connect(args) as client:
+    with connect(args) as client:
         items = download_mission(client)
     print(f"{len(items)} items")
     for it in items:
@@ -228,7 +150,7 @@ def cmd_mission_clear(args: argparse.Namespace) -> int:
     """``gcs mission clear``: remove the mission (the PTH_ path is flown again)."""
     from groundstation.client.mission import clear_mission
 
-    with _connect(args) as client:
+    with connect(args) as client:
         clear_mission(client)
     print("mission cleared")
     return 0
@@ -236,7 +158,7 @@ def cmd_mission_clear(args: argparse.Namespace) -> int:
 
 def cmd_param_list(args: argparse.Namespace) -> int:
     """``gcs param list``: NAME VALUE of every (matching) parameter."""
-    with _connect(args) as client:
+    with connect(args) as client:
         values = client.param_list(args.timeout)
     pattern = args.pattern.upper() if args.pattern else None
     rows = [(n, v) for n, v in values.items()
@@ -253,8 +175,8 @@ def cmd_param_list(args: argparse.Namespace) -> int:
 def cmd_param_get(args: argparse.Namespace) -> int:
     """``gcs param get NAME``: prints ``NAME VALUE``."""
     name = _known_name(args.name)
-    with _connect(args) as client:
-        value = client.param_get(name, timeout=_per_try(args))
+    with connect(args) as client:
+        value = client.param_get(name, timeout=per_try(args))
     print(f"{name} {format_value(value)}")
     return 0
 
@@ -263,8 +185,8 @@ def cmd_param_set(args: argparse.Namespace) -> int:
     """``gcs param set NAME VALUE``: prints ``NAME VALUE`` (the echo); 1 if refused."""
     name = _known_name(args.name)
     value = _parse_value(name, args.value)
-    with _connect(args) as client:
-        ok, echoed, reason = client.param_set(name, value, timeout=_per_try(args))
+    with connect(args) as client:
+        ok, echoed, reason = client.param_set(name, value, timeout=per_try(args))
     if not ok:
         print(f"gcs: error: {name} = {format_value(value)} refused: "
               f"{reason or 'no reason given'} ({name} stays {format_value(echoed)})",
@@ -280,13 +202,13 @@ def cmd_param_save(args: argparse.Namespace) -> int:
 
     path = Path(args.file)
     if path.is_dir():
-        raise _usage_error(f"{path} is a directory")
-    with _connect(args) as client:
+        raise UsageError(f"{path} is a directory")
+    with connect(args) as client:
         values = client.param_list(args.timeout)
     try:
         write_params(path, values, sysid=args.sysid, compid=1)
     except (OSError, ValueError) as e:
-        raise _usage_error(f"cannot write {path}: {e}") from None
+        raise UsageError(f"cannot write {path}: {e}") from None
     print(f"saved {len(values)} parameters to {path}")
     return 0
 
@@ -299,21 +221,23 @@ def cmd_param_load(args: argparse.Namespace) -> int:
     try:
         values = read_params(args.file)
     except OSError as e:
-        raise _usage_error(f"cannot read {args.file}: {e.strerror or e}") from None
+        raise UsageError(f"cannot read {args.file}: {e.strerror or e}") from None
     except ValueError as e:
-        raise _usage_error(str(e)) from None
+        raise UsageError(str(e)) from None
     wanted: dict[str, float] = {}
     for name, v in values.items():
         if name not in BY_NAME:
-            wanted[name] = v  # reported as refused by set_many (the vehicle has no such name)
+            wanted[name] = v  # reported as refused (the vehicle has no such name)
             continue
         try:
             wanted[name] = wire_value(name, v)
         except ValueError as e:
-            raise _usage_error(f"{args.file}: {e}") from None
-    with _connect(args) as client:
-        current = client.param_list(args.timeout)
-        return set_many(client, wanted, current, args, "loaded")
+            raise UsageError(f"{args.file}: {e}") from None
+    from groundstation.client.upload import set_parameters
+
+    with connect(args) as client:
+        res = set_parameters(client, wanted, client.param_list(args.timeout), per_try(args))
+    return _report_params(res, "loaded", wanted)
 
 
 # -- arming and the maneuver ----------------------------------------------------------------
@@ -325,22 +249,22 @@ def _report(verb: str, result: int, reason: str | None) -> int:
 
 def cmd_arm(args: argparse.Namespace) -> int:
     """``gcs arm``."""
-    with _connect(args) as client:
-        result = client.arm(timeout=_per_try(args))
+    with connect(args) as client:
+        result = client.arm(timeout=per_try(args))
         return _report("arm", result, client.last_reason)
 
 
 def cmd_disarm(args: argparse.Namespace) -> int:
     """``gcs disarm`` / ``gcs stop`` (disarming ends a running maneuver)."""
-    with _connect(args) as client:
-        result = client.disarm(timeout=_per_try(args))
+    with connect(args) as client:
+        result = client.disarm(timeout=per_try(args))
         return _report(args.command, result, client.last_reason)
 
 
 def cmd_start(args: argparse.Namespace) -> int:
     """``gcs start``: MAV_CMD_MISSION_START."""
-    with _connect(args) as client:
-        result = client.start(timeout=_per_try(args))
+    with connect(args) as client:
+        result = client.start(timeout=per_try(args))
         return _report("start", result, client.last_reason)
 
 
@@ -349,8 +273,8 @@ def cmd_land(args: argparse.Namespace) -> int:
     touchdown)."""
     from pymavlink.dialects.v20 import common as M
 
-    with _connect(args) as client:
-        result = client.command(M.MAV_CMD_NAV_LAND, timeout=_per_try(args))
+    with connect(args) as client:
+        result = client.command(M.MAV_CMD_NAV_LAND, timeout=per_try(args))
         return _report("land", result, client.last_reason)
 
 
@@ -382,14 +306,14 @@ def cmd_record(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
-        raise _usage_error(f"--out {out} exists and is not a directory")
+        raise UsageError(f"--out {out} exists and is not a directory")
     width = len(telemetry.COLUMNS)
     rows: list[tuple[float, ...]] = []
     received = 0
     with tempfile.SpooledTemporaryFile(max_size=16 << 20) as tlog:
-        with _connect(args, tlog=tlog) as client:
+        with connect(args, tlog=tlog) as client:
             result = client.set_message_interval(DEBUG_FLOAT_ARRAY, 1e6 / args.rate,
-                                                 timeout=_per_try(args))
+                                                 timeout=per_try(args))
             if result != MAV_RESULT_ACCEPTED:
                 raise ClientError(f"the vehicle refused to stream DEBUG_FLOAT_ARRAY at "
                                   f"{args.rate:g} Hz: {result_name(result)}")
@@ -427,199 +351,10 @@ def cmd_record(args: argparse.Namespace) -> int:
     return 0
 
 
-# -- watch ----------------------------------------------------------------------------------
-PX4_MAIN_MODES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD",
-                  7: "STABILIZED", 8: "RATTITUDE"}
-PX4_AUTO_SUB_MODES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
-
-
-def px4_mode(custom_mode: int) -> str:
-    """PX4's mode name from HEARTBEAT.custom_mode (main mode << 16 | sub mode << 24)."""
-    main = (custom_mode >> 16) & 0xFF
-    sub = (custom_mode >> 24) & 0xFF
-    name = PX4_MAIN_MODES.get(main, f"MODE{main}")
-    if main == 4:
-        name += "." + PX4_AUTO_SUB_MODES.get(sub, str(sub))
-    return name
-
-
-class WatchState:
-    """What ``gcs watch`` shows, updated message by message."""
-
-    def __init__(self) -> None:
-        self.armed: bool | None = None
-        self.mode = "?"
-        self.r: tuple[float, float, float] | None = None
-        self.r_d: tuple[float, float, float] | None = None
-        self.named: dict[str, float] = {}
-        self.thrust: float | None = None
-        self.drop_pct: float | None = None
-        self.att: tuple[float, float, float] | None = None  # NED Euler angles [rad]
-        self.att_d: tuple[float, float, float] | None = None
-        self.mission: tuple[int, int, int] | None = None  # (seq, total, mission_state)
-        self.reached: int | None = None
-        self.last_hb = -math.inf
-        self._stamps: list[float] = []
-
-    def update(self, msg: Any, now: float) -> None:
-        """Take one message received at ``now`` (time.monotonic)."""
-        from fcu.frames import ned_to_enu
-
-        self._stamps.append(now)
-        t = msg.get_type()
-        if t == "HEARTBEAT":
-            self.armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
-            self.mode = px4_mode(msg.custom_mode)
-            self.last_hb = now
-        elif t == "LOCAL_POSITION_NED":
-            self.r = tuple(ned_to_enu((msg.x, msg.y, msg.z)))
-        elif t == "POSITION_TARGET_LOCAL_NED":
-            self.r_d = tuple(ned_to_enu((msg.x, msg.y, msg.z)))
-        elif t == "NAMED_VALUE_FLOAT":
-            name = msg.name.decode() if isinstance(msg.name, bytes) else msg.name
-            self.named[name.split("\x00", 1)[0]] = float(msg.value)
-        elif t == "ATTITUDE_TARGET":
-            from fcu.frames import euler_from_quat
-
-            self.thrust = float(msg.thrust)
-            self.att_d = euler_from_quat(msg.q)
-        elif t == "ATTITUDE":
-            self.att = (msg.roll, msg.pitch, msg.yaw)
-        elif t == "MISSION_CURRENT":
-            self.mission = (msg.seq, getattr(msg, "total", 0), getattr(msg, "mission_state", 0))
-        elif t == "MISSION_ITEM_REACHED":
-            self.reached = msg.seq
-        elif t == "SYS_STATUS":
-            self.drop_pct = msg.drop_rate_comm / 100.0 if msg.drop_rate_comm >= 0 else None
-
-    def rate(self, now: float) -> float:
-        """Messages per second over the last second."""
-        self._stamps = [s for s in self._stamps if now - s <= 1.0]
-        return float(len(self._stamps))
-
-    def fields(self, now: float, last_text: str | None) -> list[tuple[str, str]]:
-        """(label, text) pairs of everything shown."""
-        def num(x: float | None, fmt: str = ".3f") -> str:
-            return "-" if x is None else format(x, fmt)
-
-        def vec(v: tuple[float, float, float] | None) -> str:
-            return "-" if v is None else f"({v[0]:+.3f}, {v[1]:+.3f}, {v[2]:+.3f})"
-
-        err = None
-        if self.r is not None and self.r_d is not None:
-            err = math.dist(self.r, self.r_d)
-        n = self.named
-        rho_dot = n["v_s"] - n["w_s"] if "v_s" in n and "w_s" in n else None
-        att_err = None
-        if self.att is not None and self.att_d is not None:
-            d = [a - b for a, b in zip(self.att, self.att_d)]
-            d[2] = (d[2] + math.pi) % (2 * math.pi) - math.pi
-            att_err = math.sqrt(sum(x * x for x in d))
-        states = {1: "not started", 2: "active", 3: "paused", 4: "complete"}
-        if self.mission is None or self.mission[1] in (0, 65535):
-            mission = "none (parameter path)"
-        else:
-            seq, total, st = self.mission
-            mission = f"item {seq} of {total}, {states.get(st, '-')}"
-            if self.reached is not None:
-                mission += f", reached {self.reached}"
-        since = now - self.last_hb
-        armed = "-" if self.armed is None else ("ARMED" if self.armed else "disarmed")
-        return [
-            ("state", f"{armed} {self.mode}"),
-            ("r (ENU) [m]", vec(self.r)),
-            ("r_d [m]", vec(self.r_d)),
-            ("|r - r_d| [m]", num(err, ".4f")),
-            ("|eta - eta_d| [rad]", num(att_err, ".4f")),
-            ("m_hat [kg]", num(n.get("m_hat"), ".4f")),
-            ("rho", num(n.get("rho"), ".4f")),
-            ("w_s / v_s [1/s]", f"{num(n.get('w_s'), '.4f')} / {num(n.get('v_s'), '.4f')}"),
-            ("rho_dot [1/s]", num(rho_dot, ".4f")),
-            ("thrust [0..1]", num(self.thrust)),
-            ("mission", mission),
-            ("link", f"heartbeat {'-' if math.isinf(since) else f'{since:.1f} s'} ago, "
-                     f"{self.rate(now):.0f} msg/s, drops "
-                     f"{'-' if self.drop_pct is None else f'{self.drop_pct:.2f} %'}"),
-            ("statustext", last_text or "-"),
-        ]
-
-    def line(self, now: float, last_text: str | None) -> str:
-        """One plain line (when stdout is not a terminal)."""
-        return " | ".join(f"{k} {v}" for k, v in self.fields(now, last_text))
-
-
-def cmd_watch(args: argparse.Namespace) -> int:
-    """``gcs watch``: a live view of the vehicle (plain lines when stdout is not a terminal)."""
-    state = WatchState()
-    end = time.monotonic() + args.duration if args.duration else math.inf
-    with _connect(args) as client:
-        def pump(slice_s: float) -> float:
-            msgs = client.recv(slice_s)
-            now = time.monotonic()
-            for m in msgs:
-                state.update(m, now)
-            return now
-
-        def last_text() -> str | None:
-            return client.statustexts[-1] if client.statustexts else None
-
-        try:
-            if sys.stdout.isatty():
-                _watch_live(state, pump, last_text, end, client.where)
-            else:
-                next_line = time.monotonic() + 1.0
-                while (now := pump(min(0.05, max(0.0, end - time.monotonic())))) < end:
-                    if now >= next_line:
-                        print(state.line(now, last_text()), flush=True)
-                        next_line += 1.0
-                print(state.line(time.monotonic(), last_text()), flush=True)
-        except KeyboardInterrupt:
-            pass
-    return 0
-
-
-def _watch_live(state: WatchState, pump: Any, last_text: Any, end: float, where: str) -> None:
-    from rich.live import Live
-    from rich.table import Table
-    from rich.text import Text
-
-    def render(now: float) -> Table:
-        table = Table(title=f"vehicle at {where}", show_header=False, expand=False)
-        table.add_column(style="bold")
-        table.add_column()
-        for k, v in state.fields(now, last_text()):
-            table.add_row(Text(k), Text(v))  # Text: "[m]" is a unit, not rich markup
-        return table
-
-    with Live(render(time.monotonic()), refresh_per_second=4, transient=False) as live:
-        next_draw = time.monotonic()
-        while (now := pump(min(0.05, max(0.0, end - time.monotonic())))) < end:
-            if now >= next_draw:
-                live.update(render(now))
-                next_draw = now + 0.25
-
-
 # -- registration ---------------------------------------------------------------------------
-def _common() -> argparse.ArgumentParser:
-    c = argparse.ArgumentParser(add_help=False)
-    g = c.add_argument_group("vehicle link")
-    g.add_argument("--connect", type=hostport, default=None, metavar="HOST:PORT",
-                   help="the vehicle's ground-station port (default 127.0.0.1:14550 for "
-                   "--sysid 1, 14550 + sysid - 1 for the others, as gcs sitl --vehicles "
-                   "numbers them)")
-    g.add_argument("--sysid", type=int_range("--sysid", 1, 255), default=1,
-                   help="the vehicle's system id (default 1)")
-    g.add_argument("--timeout", type=positive("--timeout"), default=3.0, metavar="S",
-                   help="seconds to wait for the vehicle's answers (default 3)")
-    g.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
-                   help="MAVLink 2 signing key file (64 hexadecimal characters): sign "
-                   "everything sent, as a vehicle started with fcu --signing-key requires")
-    return c
-
-
 def add_parsers(sub: Any) -> None:
     """Register the vehicle commands on an argparse subparsers object (``add_subparsers``)."""
-    common = _common()
+    common = common_options()
 
     up = sub.add_parser("upload", parents=[common],
                         help="set the vehicle's parameters to a scenario's")
@@ -673,9 +408,3 @@ def add_parsers(sub: Any) -> None:
     rp.add_argument("--rate", type=positive("--rate"), default=100.0, metavar="HZ",
                     help="telemetry rows per second of flight (default 100)")
     rp.set_defaults(func=cmd_record)
-
-    wp = sub.add_parser("watch", parents=[common], help="a live view of the vehicle")
-    wp.add_argument("--duration", type=positive("--duration"), metavar="S",
-                    help="seconds to watch (default: until Ctrl-C)")
-    wp.set_defaults(func=cmd_watch)
-

@@ -26,291 +26,185 @@ and exits non-zero). No orphan processes, every port freed.
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
+import argparse
 import sys
 import tempfile
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from fcu.mavlink.signing import load_key
+from fcu.mavlink.text import c_string
 from fcu.modules.logger import read_log
-from groundstation.client.mission import upload_mission
+from fcu.modules.options import add_failsafe_options
+from fcu.platform.argtypes import int_range, positive, udp_port
+from groundstation.client.upload import upload_scenario
 from groundstation.client.vehicle import ClientError, VehicleClient
-from sim_bridge.scenario import Scenario
+from groundstation.errors import UsageError
+from groundstation.launcher import (
+    MAX_VEHICLES,
+    Cancelled,
+    Child,
+    Ports,
+    StackOptions,
+    lockstep_cpu,
+    spawn,
+    stop_children,
+    wait_for_vehicle,
+)
+from groundstation.link_options import signing_key_from
+from groundstation.run_options import add_run_options, make_out_dir, run_settings
+from sim_bridge.faults import add_fault_options
+from sim_bridge.scenario import Scenario, load_scenario
 
 MSG_DEBUG_FLOAT_ARRAY = 350
-
-
-class ProcessDied(RuntimeError):
-    """One of the stack's processes exited while the flight needed it."""
-
-
-class Cancelled(RuntimeError):
-    """The flight was cancelled (Ctrl-C in the ground station)."""
-
-MAX_VEHICLES = 10  # api ports 14540 + i must stay below the gcs base port 14550
+START_RETRY_S = 10.0  # a start refused (plant not yet heard) is retried this long
 
 
 @dataclass
-class Ports:
-    """UDP ports of one vehicle: the bridge's plant port, the firmware's gcs and api ports."""
+class Flight:
+    """What one SITL flight asks for."""
 
-    plant: int = 4560
-    gcs: int = 14550
-    api: int = 14540
+    sc: Scenario
+    spec: str  # the scenario as the bridge is given it (a built-in name or a file)
+    out: Path
+    duration: float  # [s] of maneuver
+    rate: float  # [Hz]
+    realtime: bool
+    ports: Ports
+    sysid: int = 1
+    signing_key_file: Path | None = None
+    options: StackOptions | None = None
+    cpu: int | None = None  # both processes on this CPU (None: wherever the OS puts them)
 
-    def instance(self, i: int) -> Ports:
-        """PX4's instance scheme: instance i (system id i + 1) adds i to every port."""
-        return Ports(self.plant + i, self.gcs + i, self.api + i)
 
+class Stack:
+    """The processes of one vehicle (sim-bridge, fcu) and this ground station's link to it."""
 
-@dataclass(frozen=True)
-class StackOptions:
-    """Options passed through to the processes: link faults injected by the bridge
-    (probabilities per datagram, ``delay_ms`` [ms], ``fault_seed``), the bridge's lockstep
-    ``resend_timeout`` [s wall], and the firmware's failsafes (``plant_timeout`` [s wall],
-    ``gcs_timeout`` [s; simulated in lockstep, 0 = off], ``gcs_loss_action``). The defaults
-    are the processes' own; values are validated by the command line (fcu.platform.argtypes).
-    ``rt_priority``: SCHED_FIFO priority of both processes in real time (0 = normal)."""
+    def __init__(self, f: Flight, work: Path, cancel: threading.Event | None) -> None:
+        self.f = f
+        self.work = work
+        self.cancel = cancel
+        self.children: list[Child] = []
+        self.client: VehicleClient | None = None
 
-    loss: float = 0.0
-    dup: float = 0.0
-    reorder: float = 0.0
-    delay_ms: float = 0.0
-    fault_seed: int = 0
-    resend_timeout: float = 0.05
-    plant_timeout: float = 0.5
-    gcs_timeout: float = 0.0
-    gcs_loss_action: str = "hold"
-    rt_priority: int = 0  # both processes: SCHED_FIFO priority in real time (0 = normal)
+    def start(self, tlog: Any) -> VehicleClient:
+        f = self.f
+        opts = f.options if f.options is not None else StackOptions()
+        pin = [] if f.cpu is None else ["--cpu", str(f.cpu)]
+        bridge = ["-m", "sim_bridge.bridge", f.spec, "--port", str(f.ports.plant), "--rate",
+                  f"{f.rate:g}", "--quiet"] + (["--realtime"] if f.realtime else [])
+        if f.sysid != 1:
+            bridge += ["--sysid", str(f.sysid)]
+        self.children.append(spawn("sim-bridge", bridge + opts.bridge_args() + pin,
+                                   f.out / "sim-bridge.log"))
+        fcu = ["-m", "fcu.app", "--mode", self.mode, "--rate", f"{f.rate:g}", "--plant",
+               f"127.0.0.1:{f.ports.plant}", "--gcs-port", str(f.ports.gcs), "--api-port",
+               str(f.ports.api), "--sysid", str(f.sysid), "--params",
+               str(self.work / "params.params"), "--log-dir", str(self.work / "logs"), *pin]
+        fcu += opts.fcu_args()
+        if f.signing_key_file is not None:
+            fcu += ["--signing-key", str(Path(f.signing_key_file).resolve())]
+        self.children.append(spawn("fcu", fcu, f.out / "fcu.log"))
+        key = load_key(f.signing_key_file) if f.signing_key_file is not None else None
+        self.client = VehicleClient("127.0.0.1", f.ports.gcs, target_system=f.sysid, tlog=tlog,
+                                    signing_key=key)
+        wait_for_vehicle(self.client, self.alive)
+        return self.client
 
     @property
-    def faults(self) -> bool:
-        """True if the bridge injects any link fault."""
-        return bool(self.loss or self.dup or self.reorder or self.delay_ms)
+    def mode(self) -> str:
+        return "realtime" if self.f.realtime else "lockstep"
 
-    def bridge_args(self) -> list[str]:
-        """sim-bridge options for the values that are not its defaults."""
-        d = StackOptions()
-        out: list[str] = []
-        for opt, name in (("--loss", "loss"), ("--dup", "dup"), ("--reorder", "reorder"),
-                          ("--delay", "delay_ms"), ("--resend-timeout", "resend_timeout")):
-            if getattr(self, name) != getattr(d, name):
-                out += [opt, repr(float(getattr(self, name)))]
-        if self.fault_seed != d.fault_seed:
-            out += ["--fault-seed", str(self.fault_seed)]
-        return out + self._rt_args()
+    def alive(self) -> None:
+        """Raise Cancelled or ProcessDied if the flight cannot go on."""
+        if self.cancel is not None and self.cancel.is_set():
+            raise Cancelled("cancelled")
+        for c in self.children:
+            c.check()
 
-    def _rt_args(self) -> list[str]:
-        return ["--rt-priority", str(self.rt_priority)] if self.rt_priority else []
+    def stop(self) -> None:
+        stop_children(self.children)
+        if self.client is not None:
+            self.client.close()
 
-    def fcu_args(self) -> list[str]:
-        """fcu options for the values that are not its defaults."""
-        d = StackOptions()
-        out: list[str] = []
-        for opt, name in (("--plant-timeout", "plant_timeout"),
-                          ("--gcs-timeout", "gcs_timeout")):
-            if getattr(self, name) != getattr(d, name):
-                out += [opt, repr(float(getattr(self, name)))]
-        if self.gcs_loss_action != d.gcs_loss_action:
-            out += ["--gcs-loss-action", self.gcs_loss_action]
-        return out + self._rt_args()
-
-
-@dataclass
-class Child:
-    name: str
-    proc: subprocess.Popen
-    log: Path
-
-    def check(self) -> None:
-        code = self.proc.poll()
-        if code is not None:
-            tail = _tail(self.log)
-            raise ProcessDied(f"{self.name} exited with code {code}" + (f": {tail}" if tail
-                                                                         else ""))
-
-
-def _tail(path: Path, n: int = 1) -> str:
-    try:
-        lines = [ln for ln in path.read_text(errors="replace").splitlines() if ln.strip()]
-    except OSError:
-        return ""
-    return " | ".join(lines[-n:])
-
-
-def _spawn(name: str, argv: list[str], log: Path) -> Child:
-    env = dict(os.environ)
-    root = str(Path(__file__).resolve().parent.parent)
-    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
-    f = open(log, "wb")
-    try:
-        proc = subprocess.Popen([sys.executable, *argv], stdin=subprocess.DEVNULL,
-                                stdout=f, stderr=subprocess.STDOUT, env=env,
-                                start_new_session=True)
-    finally:
-        f.close()
-    return Child(name, proc, log)
-
-
-def lockstep_cpu(instance: int) -> int:
-    """The CPU for a lockstep vehicle's firmware and plant: vehicle ``instance`` (0-based) on
-    the allowed CPUs in turn. The pair never computes at the same time, and a wake-up on the
-    same CPU is a plain context switch, several times cheaper here than waking another
-    (docs/performance.md)."""
-    cpus = sorted(os.sched_getaffinity(0))
-    return cpus[instance % len(cpus)]
-
-
-def wait_for_vehicle(client: VehicleClient, alive, timeout: float = 15.0) -> None:
-    """Wait for the firmware's heartbeat, calling ``alive()`` (which raises when a process of
-    the stack died) between tries. Raises ClientError after ``timeout`` seconds."""
-    deadline = time.monotonic() + timeout
-    while True:
-        alive()
-        try:
-            client.wait_heartbeat(0.5)
-            return
-        except ClientError:
-            if time.monotonic() > deadline:
-                raise ClientError(f"no heartbeat from the firmware at {client.where} within "
-                                  f"{timeout:g} s") from None
-
-
-def stop_children(children: list[Child], grace: float = 5.0) -> None:
-    """SIGTERM every child's process group, wait, then SIGKILL what is left."""
-    for c in children:
-        if c.proc.poll() is None:
-            try:
-                os.killpg(c.proc.pid, signal.SIGTERM)
-            except ProcessLookupError:
-                pass
-    deadline = time.monotonic() + grace
-    for c in children:
-        try:
-            c.proc.wait(max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            try:
-                os.killpg(c.proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            c.proc.wait()
-
-
-def fly(sc: Scenario, spec: str, out: Path, duration: float, rate: float, realtime: bool,
-        ports: Ports, progress=None, sysid: int = 1, cancel: threading.Event | None = None,
-        signing_key_file: Path | None = None, options: StackOptions | None = None,
-        cpu: int | None = None) -> dict:
-    """Fly the scenario through the SITL stack; returns the onboard rows, timing info and the
-    processes' exit lines (``bridge_exit``, ``fcu_exit``).
-    ``options``: link faults and failsafes passed to the processes (StackOptions).
-    ``signing_key_file``: a MAVLink 2 signing key file for the firmware and this ground station
-    (ValueError naming it, before anything starts, if it is not a valid key file). ``cpu``:
-    run the firmware and the plant on this CPU (``--cpu``; None: wherever the OS puts them).
-
-    Raises ProcessDied, ClientError or RuntimeError on failure, always after cleaning up.
-    """
-    key = load_key(signing_key_file) if signing_key_file is not None else None
-    opts = options if options is not None else StackOptions()
-    out.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix="fcu-", dir=out))
-    children: list[Child] = []
-    client: VehicleClient | None = None
-    tlog = open(out / "flight.tlog", "wb")
-    try:
-        bridge_args = ["-m", "sim_bridge.bridge", spec, "--port", str(ports.plant), "--rate",
-                       f"{rate:g}", "--quiet"] + (["--realtime"] if realtime else [])
-        if sysid != 1:
-            bridge_args += ["--sysid", str(sysid)]
-        pin = [] if cpu is None else ["--cpu", str(cpu)]
-        bridge_args += opts.bridge_args() + pin
-        children.append(_spawn("sim-bridge", bridge_args, out / "sim-bridge.log"))
-        fcu_args = ["-m", "fcu.app", "--mode", "realtime" if realtime else "lockstep", "--rate",
-                    f"{rate:g}", "--plant", f"127.0.0.1:{ports.plant}", "--gcs-port",
-                    str(ports.gcs), "--api-port", str(ports.api), "--sysid", str(sysid),
-                    "--params", str(work / "params.params"), "--log-dir", str(work / "logs"),
-                    *pin]
-        fcu_args += opts.fcu_args()
-        if signing_key_file is not None:
-            fcu_args += ["--signing-key", str(Path(signing_key_file).resolve())]
-        children.append(_spawn("fcu", fcu_args, out / "fcu.log"))
-
-        def alive() -> None:
-            if cancel is not None and cancel.is_set():
-                raise Cancelled("cancelled")
-            for c in children:
-                c.check()
-
-        client = VehicleClient("127.0.0.1", ports.gcs, target_system=sysid, tlog=tlog,
-                               signing_key=key)
-        wait_for_vehicle(client, alive)
-
-        current = client.param_list()
-        refused = []
-        changed = 0
-        for name, value in sc.params.items():
-            if name in current and _same(current[name], value):
-                continue
-            ok, echoed, reason = client.param_set(name, value)
-            changed += 1
-            if not ok:
-                refused.append(f"{name}: {reason or f'echo {echoed!r}'}")
-        if refused:
-            raise ClientError("upload refused: " + "; ".join(refused))
-        if sc.waypoints:
-            upload_mission(client, sc.mission_items())
-        client.set_message_interval(MSG_DEBUG_FLOAT_ARRAY, 20000)
-        alive()
-        if client.arm() != 0:
-            raise ClientError("arming refused: " + _last(client))
-        t_start = time.monotonic()
-        while True:
-            alive()
-            result = client.start()
-            if result == 0:
-                break
-            if time.monotonic() - t_start > 10.0:
-                raise ClientError("start refused: " + _last(client))
-            time.sleep(0.05)
-        t_flight = time.monotonic()
-        t_seen = 0.0
-        last_progress = -1.0
-        while t_seen < duration:
-            alive()
-            for m in client.recv(0.05):
-                if m.get_type() == "DEBUG_FLOAT_ARRAY" and m.name.rstrip("\0") == "maneuver":
-                    t_seen = max(t_seen, float(m.data[0]))
-            if progress is not None and t_seen - last_progress >= duration / 200:
-                progress(min(t_seen, duration), duration)
-                last_progress = t_seen
-            if time.monotonic() - t_flight > 60.0 + 20.0 * duration:
-                raise RuntimeError(f"the flight made no progress (maneuver t = {t_seen:g} s)")
-        wall = time.monotonic() - t_flight
-        if client.disarm() != 0:
-            raise ClientError("disarm refused: " + _last(client))
-        alive()
-        stop_children(children)
-        logs = sorted((work / "logs").glob("maneuver_*.bin"))
+    def onboard_rows(self) -> tuple[list[tuple[float, ...]], dict]:
+        logs = sorted((self.work / "logs").glob("maneuver_*.bin"))
         if not logs:
             raise RuntimeError("the firmware wrote no onboard log")
         rows, meta = read_log(logs[-1])
-        rows = [r for r in rows if r[0] <= duration + 1e-9]
-        return {"rows": rows, "wall": wall, "changed": changed, "meta": meta,
-                "statustexts": list(client.statustexts),
-                "bridge_exit": _exit_line(out / "sim-bridge.log", "sim-bridge: stopped"),
-                "fcu_exit": _exit_line(out / "fcu.log", f"fcu: {fcu_args[3]} exit:")}
-    finally:
-        stop_children(children)
-        if client is not None:
-            client.close()
-        tlog.close()
-        for p in sorted(work.rglob("*"), reverse=True):
-            p.unlink() if p.is_file() else p.rmdir()
-        work.rmdir()
+        return [r for r in rows if r[0] <= self.f.duration + 1e-9], meta
+
+
+def _start_maneuver(stack: Stack, client: VehicleClient) -> None:
+    """Arm, then start (retried while the firmware has not heard the plant yet)."""
+    stack.alive()
+    if client.arm() != 0:
+        raise ClientError("arming refused: " + _last(client))
+    t_start = time.monotonic()
+    while True:
+        stack.alive()
+        if client.start() == 0:
+            return
+        if time.monotonic() - t_start > START_RETRY_S:
+            raise ClientError("start refused: " + _last(client))
+        time.sleep(0.05)
+
+
+def _follow(stack: Stack, client: VehicleClient, duration: float, progress: Any) -> float:
+    """Watch the maneuver clock (the telemetry rows) until it passes ``duration``; returns the
+    wall time it took [s]."""
+    t_flight = time.monotonic()
+    t_seen = 0.0
+    last_progress = -1.0
+    while t_seen < duration:
+        stack.alive()
+        for m in client.recv(0.05):
+            if m.get_type() == "DEBUG_FLOAT_ARRAY" and c_string(m.name) == "maneuver":
+                t_seen = max(t_seen, float(m.data[0]))
+        if progress is not None and t_seen - last_progress >= duration / 200:
+            progress(min(t_seen, duration), duration)
+            last_progress = t_seen
+        if time.monotonic() - t_flight > 60.0 + 20.0 * duration:
+            raise RuntimeError(f"the flight made no progress (maneuver t = {t_seen:g} s)")
+    return time.monotonic() - t_flight
+
+
+def fly(f: Flight, progress: Any = None, cancel: threading.Event | None = None) -> dict:
+    """Fly the scenario through the SITL stack; returns the onboard rows, timing info and the
+    processes' exit lines (``bridge_exit``, ``fcu_exit``).
+
+    ``f.signing_key_file``: a MAVLink 2 signing key file for the firmware and this ground
+    station (ValueError naming it, before anything starts, if it is not a valid key file).
+    Raises ProcessDied, ClientError or RuntimeError on failure, always after cleaning up.
+    """
+    if f.signing_key_file is not None:
+        load_key(f.signing_key_file)
+    f.out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="fcu-", dir=f.out) as work, \
+            open(f.out / "flight.tlog", "wb") as tlog:
+        stack = Stack(f, Path(work), cancel)
+        try:
+            client = stack.start(tlog)
+            res, _ = upload_scenario(client, f.sc)
+            if not res.ok:
+                raise ClientError("upload refused: " + res.refusals())
+            client.set_message_interval(MSG_DEBUG_FLOAT_ARRAY, 20000)
+            _start_maneuver(stack, client)
+            wall = _follow(stack, client, f.duration, progress)
+            if client.disarm() != 0:
+                raise ClientError("disarm refused: " + _last(client))
+            stack.alive()
+            stop_children(stack.children)
+            rows, meta = stack.onboard_rows()
+            return {"rows": rows, "wall": wall, "changed": res.changed, "meta": meta,
+                    "statustexts": list(client.statustexts),
+                    "bridge_exit": _exit_line(f.out / "sim-bridge.log", "sim-bridge: stopped"),
+                    "fcu_exit": _exit_line(f.out / "fcu.log", f"fcu: {stack.mode} exit:")}
+        finally:
+            stack.stop()
 
 
 def _exit_line(log: Path, prefix: str) -> str:
@@ -322,11 +216,137 @@ def _exit_line(log: Path, prefix: str) -> str:
     return next((ln for ln in reversed(lines) if ln.startswith(prefix)), "")
 
 
-def _same(a: float, b: float) -> bool:
-    import struct
-
-    return struct.unpack("<f", struct.pack("<f", a)) == struct.unpack("<f", struct.pack("<f", b))
-
-
 def _last(client: VehicleClient) -> str:
     return client.statustexts[-1] if client.statustexts else "no reason given"
+
+
+# -- the command -------------------------------------------------------------------------------
+def _fly_all(flights: list[Flight], names: list[str]) -> tuple[dict, dict, float]:
+    """Fly every vehicle at once, one thread each; one failing ends the run for all. Returns
+    (results, errors by sysid, wall seconds in all)."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    cancel = threading.Event()
+    results: dict[int, dict] = {}
+    errors: dict[int, str] = {}
+    t0 = time.perf_counter()
+    with Progress(TextColumn("flying {task.fields[name]} (sitl)"), BarColumn(),
+                  TextColumn("{task.percentage:>5.1f}%"), TimeRemainingColumn(),
+                  console=Console(stderr=True), transient=True) as bar:
+        done = {f.sysid: threading.Event() for f in flights}
+
+        def worker(f: Flight, name: str) -> None:
+            task = bar.add_task("sitl", total=1.0, name=name)
+            try:
+                results[f.sysid] = fly(f, lambda t, T: bar.update(task, completed=t / T),
+                                       cancel)
+            except Cancelled:
+                errors[f.sysid] = "cancelled"
+            except Exception as e:  # noqa: BLE001 - reported per vehicle by the caller
+                errors[f.sysid] = str(e) or type(e).__name__
+                cancel.set()  # one vehicle failing ends the run for all
+            finally:
+                done[f.sysid].set()
+
+        # Not daemon threads, and no Thread.join in the wait: a Ctrl-C that interrupts
+        # join() can make a running thread look finished (CPython), and a daemon thread
+        # killed at exit would skip the cleanup that stops its processes.
+        for f, name in zip(flights, names):
+            threading.Thread(target=worker, args=(f, name)).start()
+        try:
+            for ev in done.values():
+                while not ev.wait(0.1):
+                    pass
+        except KeyboardInterrupt:
+            cancel.set()
+            for ev in done.values():
+                ev.wait(30)
+            raise
+    return results, errors, time.perf_counter() - t0
+
+
+def _report(f: Flight, res: dict, transient: float, total: float, several: bool) -> int:
+    """Write one vehicle's outputs and print its summary; 1 if the flight diverged."""
+    from groundstation.analysis.outputs import print_summary, write_outputs
+
+    s, bad = write_outputs(f.out, res["rows"], f.sc.plant.m, transient,
+                           {"scenario": f.sc.name, "mode": "realtime" if f.realtime
+                            else "lockstep", "rate_hz": f.rate, "duration_s": f.duration,
+                            "wall_s": res["wall"], "wall_total_s": total, "sysid": f.sysid,
+                            "ports": vars(f.ports), "params_uploaded": res["changed"]})
+    if several:
+        print(f"== vehicle {f.sysid} (gcs port {f.ports.gcs}, api port {f.ports.api}, plant "
+              f"port {f.ports.plant})")
+    print_summary(s, res["wall"], f.out, extra_files=", flight.tlog, fcu.log, sim-bridge.log")
+    print(f"sitl: uploaded {res['changed']} parameters; real-time factor of the flight "
+          f"{f.duration / res['wall']:.1f}x ({total:.1f} s in all)")
+    if f.options is not None and f.options.faults:  # what was injected and counted
+        print(f"sitl: {res['bridge_exit']}")
+        print(f"sitl: {res['fcu_exit']}")
+    if bad:
+        print(f"gcs: error: the flight diverged: non-finite values in {', '.join(bad)}",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_sitl(args: argparse.Namespace) -> int:
+    """``gcs sitl``: fly a scenario through fcu and sim-bridge processes."""
+    sc = load_scenario(args.scenario)  # validates everything before anything starts
+    n = args.vehicles
+    if not 1 <= n <= MAX_VEHICLES:
+        raise UsageError(f"--vehicles must be within [1, {MAX_VEHICLES}], got {n}")
+    rs = run_settings(args, sc)
+    if args.signing_key is not None:  # a bad key file is bad input: nothing starts
+        signing_key_from(args.signing_key)
+    base = Ports(args.plant_port, args.gcs_port, args.api_port)
+    options = StackOptions(args.loss, args.dup, args.reorder, args.delay, args.fault_seed,
+                           args.resend_timeout, args.plant_timeout, args.gcs_timeout,
+                           args.gcs_loss_action, args.rt_priority)
+    flights = [Flight(sc, args.scenario, rs.out if n == 1 else rs.out / f"vehicle{i + 1}",
+                      rs.duration, rs.rate, args.realtime, base.instance(i), i + 1,
+                      args.signing_key, options,
+                      None if args.realtime or args.no_pin else lockstep_cpu(i))
+               for i in range(n)]
+    names = [f"{sc.name} #{f.sysid}" if n > 1 else sc.name for f in flights]
+    make_out_dir(rs.out)
+    results, errors, total = _fly_all(flights, names)
+    failed = {k: v for k, v in errors.items() if v != "cancelled"}
+    for sysid, msg in sorted(failed.items()):
+        print(f"gcs: error: {f'vehicle {sysid}: ' if n > 1 else ''}{msg}", file=sys.stderr)
+    if failed or errors:
+        return 1
+    return max(_report(f, results[f.sysid], rs.transient, total, n > 1) for f in flights)
+
+
+def add_parser(sub: Any) -> None:
+    """Register ``gcs sitl`` on an argparse subparsers object."""
+    st = sub.add_parser("sitl", help="fly a scenario through fcu and sim-bridge processes")
+    add_run_options(st)
+    st.add_argument("--realtime", action="store_true", help="real-time clocks, not lockstep")
+    st.add_argument("--no-pin", action="store_true",
+                    help="lockstep: do not pin each vehicle's fcu and sim-bridge to one CPU "
+                         "(pinned by default: vehicle i on CPU i mod the CPU count)")
+    st.add_argument("--vehicles", type=int_range("--vehicles", 1, MAX_VEHICLES), default=1,
+                    help="fly N firmware-plant pairs at once: system ids 1..N, every port + "
+                    "(sysid - 1); outputs in DIR/vehicleN")
+    st.add_argument("--plant-port", type=udp_port("--plant-port", 1), default=4560,
+                    help="sim-bridge UDP port")
+    st.add_argument("--gcs-port", type=udp_port("--gcs-port", 1), default=14550,
+                    help="firmware ground-station port")
+    st.add_argument("--api-port", type=udp_port("--api-port", 1), default=14540,
+                    help="firmware API port")
+    st.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
+                    help="MAVLink 2 signing key file: the firmware requires signed writes and "
+                    "commands, this ground station signs with it")
+    add_fault_options(st)  # passed to sim-bridge, parsed by the same value types
+    st.add_argument("--resend-timeout", type=positive("--resend-timeout"), default=0.05,
+                    metavar="S", help="sim-bridge: lockstep resend after S wall seconds "
+                    "without a reply (default 0.05)")
+    fs = st.add_argument_group("firmware failsafes (passed to fcu; see docs/faults.md)")
+    add_failsafe_options(fs)
+    st.add_argument("--rt-priority", type=int_range("--rt-priority", 0, 99), default=0,
+                    metavar="P", help="--realtime: run fcu and sim-bridge at SCHED_FIFO "
+                    "priority P where the OS allows it (default 0 = normal)")
+    st.set_defaults(func=cmd_sitl)

@@ -18,16 +18,18 @@ lockstep (default)
     Send ODOMETRY for frame k, wait for the HIL_ACTUATOR_CONTROLS whose time_usec equals frame
     k's; replies with any other time_usec are stale (counted, ignored). No reply within the
     resend timeout [s wall] -> resend the same datagram (counted), forever. On the matching reply
-    integrate by dt if the firmware reports armed and auto, otherwise hold the state (a test
-    stand: the maneuver starts from the initial state), then k += 1 and send the next frame at
-    once while the plant flies; while it is held, frames are paced at real time (nothing moves,
+    integrate by dt if the firmware reports armed (the ground plane holds a vehicle that cannot
+    lift off), otherwise hold the state; with a test stand (``stand``, a scenario's
+    ``[initial] stand = true``) the vehicle is also held until the firmware reports auto, so
+    the maneuver starts from the initial state. Then k += 1 and send the next frame at once
+    while the plant integrates; while it is held, frames are paced at real time (nothing moves,
     so there is no point in spinning both processes and every ground station's telemetry as
     fast as they can go). The run is fully determined by the reply sequence, however fast or
     slow the firmware.
 realtime
     The plant free-runs on the wall clock (time.monotonic) at ``rate``: tick k is due at
-    ``t0 + k dt``; each tick integrates dt with the newest command received (same armed/auto
-    gating) and sends ODOMETRY. Deadlines are absolute (no drift); when behind the bridge
+    ``t0 + k dt``; each tick integrates dt with the newest command received (the same gating)
+    and sends ODOMETRY. Deadlines are absolute (no drift); when behind the bridge
     catches up without sleeping and counts overruns (a lag of more than 0.25 s re-anchors the
     clock instead of flooding the firmware, counted as a resync).
 
@@ -38,25 +40,19 @@ sends its own HEARTBEAT (MAV_TYPE_GENERIC, MAV_AUTOPILOT_INVALID) at 1 Hz wall. 
 message whose LOCKSTEP flag disagrees with the bridge's mode is counted as a mismatch and used.
 Everything else arriving is ignored; garbage is dropped by UdpLink.
 
-Fault injection (``--loss P --dup P --reorder P --delay MS --fault-seed N``, as ArduPilot's
-SIM_UART_LOSS): every state datagram sent (resends included) and every actuator reply received
-is lost with probability ``loss``, duplicated with ``dup``, or held back and delivered after the
-next one with ``reorder`` (receive-side faults act on the decoded reply); ``delay`` adds a fixed
-latency to every state datagram through a small send queue (the loop never sleeps for it).
-The fate of the i-th datagram of each direction depends only on (seed, direction, i), so a run
-is reproducible given --fault-seed. Counted in the exit line (lost_tx, lost_rx, ...). In lockstep
-the faults only cost time: a lost frame or reply is resent, a duplicate is answered by the
-firmware without a step, a late one is stale. See docs/faults.md.
+Fault injection (``--loss P --dup P --reorder P --delay MS --fault-seed N``, sim_bridge.faults):
+counted in the exit line (lost_tx, lost_rx, ...). In lockstep the faults only cost time: a lost
+frame or reply is resent, a duplicate is answered by the firmware without a step, a late one is
+stale. See docs/faults.md.
 
-Frames: the state is the plant's ENU/FLU 12-tuple; the wire is NED/FRD (fcu.mavlink.plant_messages
-converts).
+Frames: the state is the plant's ENU/FLU fcu.contracts.VehicleState; the wire is NED/FRD
+(fcu.mavlink.plant_messages converts).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import random
 import select
 import signal
 import sys
@@ -67,18 +63,20 @@ from typing import TextIO
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from fcu.contracts import ZERO_WRENCH, ActuatorOutputs
 from fcu.mavlink.link import Addr, UdpLink
 from fcu.mavlink.plant_messages import (
     ACTUATORS_ID,
     LOCKSTEP,
-    Command,
+    Reply,
     actuator_from_message,
     decode_actuators,
     encode_odometry,
 )
-from fcu.platform.argtypes import bounded, int_range, probability
+from fcu.platform.argtypes import bounded, int_range, number, positive, rate_hz, sysid, udp_port
 from fcu.platform.scheduling import add_scheduling_options, apply_scheduling
-from sim_bridge.plant import PlantParams, State, ground_contact, rk4_step
+from sim_bridge.faults import FaultInjector, FaultSpec, FaultStats, add_fault_options
+from sim_bridge.plant import VEHICLE_BY_KEY, PlantParams, VehicleState, ground_contact, rk4_step
 
 LOCKSTEP_MODE = "lockstep"
 REALTIME_MODE = "realtime"
@@ -90,10 +88,9 @@ MAX_WAIT_SLICE = 0.1  # [s wall] longest single select(), so a stop request is s
 RESYNC_LAG = 0.25  # [s wall] real-time lag beyond which the clock is re-anchored
 
 _ID_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
-_ZERO_TAU = (0.0, 0.0, 0.0)
 
-# (u [N], tau FLU [N m], armed, auto): what a bad or missing command means
-IDLE: Command = (0.0, _ZERO_TAU, False, False)
+#: what a bad or missing command means: no thrust, no torque, disarmed
+IDLE = ActuatorOutputs(0, ZERO_WRENCH, False, False, False)
 
 
 @dataclass
@@ -112,80 +109,6 @@ class BridgeStats:
     switches: int = 0  # firmware address changes after the first
 
 
-@dataclass(frozen=True)
-class FaultSpec:
-    """Link faults to inject: probabilities per datagram (0..1), delay [s], RNG seed."""
-
-    loss: float = 0.0
-    dup: float = 0.0
-    reorder: float = 0.0
-    delay: float = 0.0
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        for name in ("loss", "dup", "reorder"):
-            p = getattr(self, name)
-            if not (math.isfinite(p) and 0.0 <= p <= 1.0):
-                raise ValueError(f"{name} must be a probability within [0, 1], got {p!r}")
-        if not (math.isfinite(self.delay) and 0.0 <= self.delay <= 10.0):
-            raise ValueError(f"delay must be within [0, 10] s, got {self.delay!r}")
-
-    @property
-    def active(self) -> bool:
-        return bool(self.loss or self.dup or self.reorder or self.delay)
-
-
-@dataclass
-class FaultStats:
-    """What the fault injector did (counts of datagrams)."""
-
-    lost_tx: int = 0  # state datagrams never sent
-    dup_tx: int = 0  # state datagrams sent twice
-    reordered_tx: int = 0  # state datagrams held and sent after the next one
-    lost_rx: int = 0  # actuator replies dropped after decoding
-    dup_rx: int = 0  # actuator replies handled twice
-    reordered_rx: int = 0  # actuator replies held and handled after the next one
-    delayed: int = 0  # state datagrams that went through the delay queue
-
-
-class FaultInjector:
-    """Decides the fate of each datagram of one direction ("tx" or "rx").
-
-    Three uniform draws per datagram, always (loss, dup, reorder), from an RNG per direction
-    seeded with (seed, direction): the i-th datagram's fate depends on nothing else.
-    """
-
-    def __init__(self, spec: FaultSpec, stats: FaultStats) -> None:
-        self.spec = spec
-        self.stats = stats
-        self._rng = {d: random.Random(f"{spec.seed}/{d}") for d in ("tx", "rx")}
-        self._held: dict[str, object] = {}
-
-    def route(self, direction: str, item: object) -> list:
-        """What to deliver now in place of ``item``: nothing (lost, or held back), the item
-        (twice if duplicated), followed by a datagram held back earlier."""
-        rng = self._rng[direction]
-        spec = self.spec
-        lost = rng.random() < spec.loss
-        dup = rng.random() < spec.dup
-        reorder = rng.random() < spec.reorder
-        st = self.stats
-        if lost:  # a held datagram waits for the next one that really goes out
-            setattr(st, f"lost_{direction}", getattr(st, f"lost_{direction}") + 1)
-            return []
-        out = [item, item] if dup else [item]
-        if dup:
-            setattr(st, f"dup_{direction}", getattr(st, f"dup_{direction}") + 1)
-        held = self._held.pop(direction, None)
-        if held is not None:
-            return out + [held]
-        if reorder:
-            setattr(st, f"reordered_{direction}", getattr(st, f"reordered_{direction}") + 1)
-            self._held[direction] = item
-            return out[1:]
-        return out
-
-
 class Bridge:
     """The plant endpoint of the plant link.
 
@@ -194,15 +117,16 @@ class Bridge:
     "realtime"; ``link``: a bound UdpLink (the bridge sends with explicit addresses only).
     ``substeps``: RK4 sub-steps per frame; ``resend_timeout`` [s wall]: lockstep resend period;
     ``quiet``: no notices on ``log``. ``faults``: link faults to inject (FaultSpec).
+    ``stand``: hold the vehicle at its state until the firmware reports auto (a test stand).
 
     Drive it with :meth:`run` (until :meth:`stop`), or step by step in lockstep with
     :meth:`wait_for_firmware` and :meth:`step_lockstep`.
     """
 
-    def __init__(self, params: PlantParams, initial: State, rate: float, mode: str,
+    def __init__(self, params: PlantParams, initial: VehicleState, rate: float, mode: str,
                  link: UdpLink, *, substeps: int = 1, resend_timeout: float = 0.05,
                  quiet: bool = False, log: TextIO | None = None,
-                 faults: FaultSpec | None = None) -> None:
+                 faults: FaultSpec | None = None, stand: bool = False) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if not (math.isfinite(rate) and rate > 0.0):
@@ -217,7 +141,8 @@ class Bridge:
         if len(initial) != 12 or not all(math.isfinite(x) for x in initial):
             raise ValueError("initial state must be 12 finite floats")
         self.params = params
-        self.initial: State = tuple(float(x) for x in initial)
+        self.initial = VehicleState._make(float(x) for x in initial)
+        self.stand = bool(stand)
         self.mode = mode
         self.realtime = mode == REALTIME_MODE
         self.link = link
@@ -229,12 +154,12 @@ class Bridge:
         self.dt: float = dt_us / 1e6  # physical step [s]
         self.rate: float = 1e6 / dt_us  # effective frame rate [Hz]
 
-        self.state: State = self.initial  # ENU/FLU state of frame k
+        self.state: VehicleState = self.initial  # ENU/FLU state of frame k
         self.k: int = 0  # current frame; its time_usec = k * dt_us
         self.reset_counter: int = 0
         self.firmware: Addr | None = None
         self.stats = BridgeStats()
-        self.command: Command = IDLE  # realtime: the newest command
+        self.command: ActuatorOutputs = IDLE  # realtime: the newest command
         self.faults = faults if faults is not None else FaultSpec()
         self.fault_stats = FaultStats()
         self._inject = FaultInjector(self.faults, self.fault_stats) if self.faults.active \
@@ -246,7 +171,7 @@ class Bridge:
         self._rlist = [link.fileno()]
         self._frame: bytes | None = None  # the packed ODOMETRY of frame k, once sent
         self._frame_k = -1
-        self._reply: Command | None = None  # lockstep: the matching reply, once received
+        self._reply: ActuatorOutputs | None = None  # lockstep: the matching reply, once received
         self._sent_at = 0.0  # [s monotonic] last send of the current frame
         self._idle_next = 0.0  # [s monotonic] wall deadline of the next frame while idle
         self._heard_at = 0.0  # [s monotonic] last matching reply / usable command
@@ -367,8 +292,7 @@ class Bridge:
                 else:
                     self.stats.ignored += 1
 
-    def _on_reply(self, reply: tuple[int, int, Command | None], addr: Addr,
-                  now: float) -> None:
+    def _on_reply(self, reply: Reply, addr: Addr, now: float) -> None:
         """An actuator reply (time_usec, flags, command or None if unusable) from ``addr``."""
         if addr != self.firmware:
             self.stats.ignored += 1
@@ -378,7 +302,7 @@ class Bridge:
             for r in self._inject.route("rx", reply):
                 self._on_actuators(r, now)
 
-    def _on_actuators(self, reply: tuple[int, int, Command | None], now: float) -> None:
+    def _on_actuators(self, reply: Reply, now: float) -> None:
         time_usec, flags, cmd = reply
         if bool(flags & LOCKSTEP) == self.realtime:
             self.stats.mismatches += 1
@@ -452,10 +376,20 @@ class Bridge:
             self._notice(f"no reply from firmware {where} for {now - self._heard_at:.0f} s "
                          f"({what}, t={self.sim_time:.3f} s)")
 
+    # -- integration ---------------------------------------------------------------------
+    def integrates(self, out: ActuatorOutputs) -> bool:
+        """Whether the plant moves under these outputs: armed, and past the stand if any."""
+        return out.armed and (out.auto or not self.stand)
+
+    def _integrate(self, out: ActuatorOutputs) -> None:
+        w = out.wrench
+        self.state = ground_contact(rk4_step(self.state, w.u, w.tau, self.params, self.dt,
+                                             self.substeps))
+
     # -- lockstep --------------------------------------------------------------------------
     def step_lockstep(self, max_wait: float | None = None) -> bool:
         """One lockstep frame: wait for the reply to frame k (resending as needed), integrate
-        (armed and auto) or hold, advance to k + 1 and send that frame.
+        (see ``integrates``) or hold, advance to k + 1 and send that frame.
 
         Returns True when the frame advanced; False on stop or after ``max_wait`` [s wall]
         (then the frame is still pending and a later call continues the wait).
@@ -463,46 +397,16 @@ class Bridge:
         if self.firmware is None or self._frame is None:
             if not self.wait_for_firmware(max_wait):
                 return False
+        if not self._await_reply(max_wait):
+            return False
         now = time.monotonic()
-        t_end = None if max_wait is None else now + max_wait
-        link_wait = self._wait
-        # a delayed frame is not overdue before its round trip could have happened
-        timeout = self.resend_timeout + self._delay
-        while self._reply is None:
-            if self._stop:
-                return False
-            if now >= self._hb_due:
-                self._heartbeat(now)
-            if self._txq:
-                self._flush_txq(now)
-            resend_at = self._sent_at + timeout
-            if now >= resend_at:
-                self._resend_frame(now)
-                self.stats.resends += 1
-                resend_at = now + timeout
-                if not self.quiet:
-                    self._check_silence(now)
-            if t_end is not None and now >= t_end:
-                self._pump(now)  # a reply may be waiting unread
-                if self._reply is None:
-                    return False
-                break
-            deadline = resend_at if resend_at < self._hb_due else self._hb_due
-            if self._txq and self._txq[0][0] < deadline:
-                deadline = self._txq[0][0]
-            if t_end is not None and t_end < deadline:
-                deadline = t_end
-            if link_wait(deadline - now):
-                self._pump(time.monotonic())
-            now = time.monotonic()
-        u, tau, armed, auto = self._reply
-        if armed and auto:
-            self.state = ground_contact(rk4_step(self.state, u, tau, self.params, self.dt,
-                                                 self.substeps))
+        out = self._reply
+        if self.integrates(out):
+            self._integrate(out)
             self._idle_next = now
         else:
-            # On the stand nothing moves: pace the frames at real time instead of spinning
-            # both processes (and every ground station's stream) as fast as they can go.
+            # Held, nothing moves: pace the frames at real time instead of spinning both
+            # processes (and every ground station's stream) as fast as they can go.
             self._idle_next = max(self._idle_next, now - self.dt) + self.dt
             if self._idle_next > now:
                 time.sleep(self._idle_next - now)
@@ -511,6 +415,44 @@ class Bridge:
         self.stats.frames += 1
         self._send_frame(now)
         return True
+
+    def _await_reply(self, max_wait: float | None) -> bool:
+        """Wait for the reply to the current frame, resending it every resend timeout; False
+        on stop or after ``max_wait`` [s wall] without one."""
+        now = time.monotonic()
+        t_end = None if max_wait is None else now + max_wait
+        # a delayed frame is not overdue before its round trip could have happened
+        timeout = self.resend_timeout + self._delay
+        while self._reply is None:
+            if self._stop:
+                return False
+            resend_at = self._housekeep(now, timeout)
+            if t_end is not None and now >= t_end:
+                self._pump(now)  # a reply may be waiting unread
+                return self._reply is not None
+            deadline = min(resend_at, self._hb_due, self._txq_due())
+            if t_end is not None and t_end < deadline:
+                deadline = t_end
+            if self._wait(deadline - now):
+                self._pump(time.monotonic())
+            now = time.monotonic()
+        return True
+
+    def _housekeep(self, now: float, timeout: float) -> float:
+        """While waiting in lockstep: own HEARTBEAT, delayed datagrams, the resend of the
+        current frame when it is overdue; returns when the next resend is due."""
+        if now >= self._hb_due:
+            self._heartbeat(now)
+        if self._txq:
+            self._flush_txq(now)
+        resend_at = self._sent_at + timeout
+        if now >= resend_at:
+            self._resend_frame(now)
+            self.stats.resends += 1
+            resend_at = now + timeout
+            if not self.quiet:
+                self._check_silence(now)
+        return resend_at
 
     # -- real time -------------------------------------------------------------------------
     def _run_realtime(self, max_frames: int | None) -> None:
@@ -525,16 +467,7 @@ class Bridge:
             if max_frames is not None and self.stats.frames >= max_frames:
                 return
             deadline = t0 + (self.k + 1) * dt
-            while True:  # read commands until the tick is due
-                now = time.monotonic()
-                if now >= self._hb_due:
-                    self._heartbeat(now)
-                if self._txq:
-                    self._flush_txq(now)
-                if now >= deadline or self._stop:
-                    break
-                if self._wait(min(deadline, self._hb_due, self._txq_due()) - now):
-                    self._pump(time.monotonic())
+            now = self._read_until(deadline)
             if self._stop:
                 return
             self._pump(now)  # the newest command, even when running behind
@@ -546,13 +479,25 @@ class Bridge:
                     t0 += lag
             if not self.quiet:
                 self._check_silence(now)
-            u, tau, armed, auto = self.command
-            if armed and auto:
-                self.state = ground_contact(rk4_step(self.state, u, tau, self.params, dt,
-                                                     self.substeps))
+            if self.integrates(self.command):
+                self._integrate(self.command)
             self.k += 1
             self.stats.frames += 1
             self._send_frame(now)
+
+    def _read_until(self, deadline: float) -> float:
+        """Real time: read commands (and do the wall-clock chores) until the tick is due or a
+        stop is asked; returns the time then."""
+        while True:
+            now = time.monotonic()
+            if now >= self._hb_due:
+                self._heartbeat(now)
+            if self._txq:
+                self._flush_txq(now)
+            if now >= deadline or self._stop:
+                return now
+            if self._wait(min(deadline, self._hb_due, self._txq_due()) - now):
+                self._pump(time.monotonic())
 
     def run(self, max_frames: int | None = None) -> BridgeStats:
         """Run until :meth:`stop` (or ``max_frames`` completed steps); returns the counters."""
@@ -574,43 +519,6 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: {message}\n")
 
 
-def _finite(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not math.isfinite(x):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return x
-
-
-def _positive(text: str) -> float:
-    x = _finite(text)
-    if x <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text!r}")
-    return x
-
-
-def add_fault_options(p: argparse.ArgumentParser) -> None:
-    """The link-fault options (``--loss --dup --reorder --delay --fault-seed``), shared by
-    ``sim-bridge`` and ``gcs sitl`` so both parse the same values the same way."""
-    f = p.add_argument_group("link faults (per datagram, both directions; see docs/faults.md)")
-    f.add_argument("--loss", type=probability("--loss"), default=0.0, metavar="P",
-                   help="probability that a state frame sent or an actuator reply received is "
-                        "lost (default 0)")
-    f.add_argument("--dup", type=probability("--dup"), default=0.0, metavar="P",
-                   help="probability that a datagram is duplicated (default 0)")
-    f.add_argument("--reorder", type=probability("--reorder"), default=0.0, metavar="P",
-                   help="probability that a datagram is held and delivered after the next one "
-                        "(default 0)")
-    f.add_argument("--delay", type=bounded("--delay", 0.0, 10000.0, unit="ms"), default=0.0,
-                   metavar="MS",
-                   help="fixed extra latency of every state frame sent [ms] (default 0)")
-    f.add_argument("--fault-seed", type=int_range("--fault-seed", 0, 2**63 - 1), default=0,
-                   metavar="N",
-                   help="seed of the fault pattern (default 0): same seed, same faults")
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="sim-bridge", description="The quadrotor plant (2.1) as a MAVLink 2 UDP "
                 "simulator for the firmware (lockstep by default).")
@@ -618,23 +526,30 @@ def build_parser() -> argparse.ArgumentParser:
                    help="built-in scenario name or TOML path (vehicle and initial state; "
                         "default: paper)")
     p.add_argument("--bind", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=int_range("--port", 0, 65535), default=4560,
+    p.add_argument("--port", type=udp_port("--port"), default=4560,
                    help="UDP port to bind (default 4560)")
-    p.add_argument("--rate", type=_positive, default=None, metavar="HZ",
+    p.add_argument("--rate", type=rate_hz(), default=None, metavar="HZ",
                    help="frame rate [Hz] (default: the scenario's run.rate)")
     p.add_argument("--realtime", action="store_true",
                    help="free-run on the wall clock instead of lockstep")
     p.add_argument("--substeps", type=int_range("--substeps", 1, 10000), default=1, metavar="N",
                    help="RK4 sub-steps per frame (default 1)")
-    p.add_argument("--mass", type=_positive, default=None, metavar="KG",
-                   help="vehicle mass [kg] (overrides the scenario)")
-    p.add_argument("--inertia", type=_positive, nargs=3, default=None,
-                   metavar=("JXX", "JYY", "JZZ"), help="diagonal inertia [kg m^2]")
-    p.add_argument("--pos", type=_finite, nargs=3, default=None, metavar=("X", "Y", "Z"),
-                   help="initial position [m] ENU (overrides the scenario)")
-    p.add_argument("--resend-timeout", type=_positive, default=0.05, metavar="S",
+    mass, jxx = VEHICLE_BY_KEY["vehicle.m"], VEHICLE_BY_KEY["vehicle.J.0"]
+    p.add_argument("--mass", type=bounded("--mass", mass.lo, mass.hi, unit="kg"), default=None,
+                   metavar="KG", help="vehicle mass [kg] (overrides the scenario)")
+    p.add_argument("--inertia", type=bounded("--inertia", jxx.lo, jxx.hi, unit="kg m^2"),
+                   nargs=3, default=None, metavar=("JXX", "JYY", "JZZ"),
+                   help="diagonal inertia [kg m^2]")
+    p.add_argument("--pos", type=number("--pos"), nargs=3, default=None,
+                   metavar=("X", "Y", "Z"), help="initial position [m] ENU (overrides the "
+                   "scenario)")
+    p.add_argument("--stand", action=argparse.BooleanOptionalAction, default=None,
+                   help="hold the vehicle at its initial state until the maneuver starts "
+                        "(default: the scenario's [initial] stand)")
+    p.add_argument("--resend-timeout", type=positive("--resend-timeout"), default=0.05,
+                   metavar="S",
                    help="lockstep: resend the frame after this many wall seconds (default 0.05)")
-    p.add_argument("--sysid", type=int_range("--sysid", 1, 255), default=1,
+    p.add_argument("--sysid", type=sysid(), default=1,
                    help="MAVLink system id")
     p.add_argument("--compid", type=int_range("--compid", 1, 255), default=51,
                    help="MAVLink component id (default 51)")
@@ -660,14 +575,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sim-bridge: {e}", file=err)
         return 2
     rate = a.rate if a.rate is not None else sc.rate
-    if round(1e6 / rate) < 1:
-        print(f"sim-bridge: argument --rate: {rate!r} Hz gives a step below 1 us", file=err)
-        return 2
     plant = PlantParams(m=a.mass if a.mass is not None else sc.plant.m, g=sc.plant.g,
                         J=tuple(a.inertia) if a.inertia is not None else sc.plant.J)
     initial = sc.initial
     if a.pos is not None:
-        initial = (*map(float, a.pos), *initial[3:])
+        initial = initial._replace(x=a.pos[0], y=a.pos[1], z=a.pos[2])
+    stand = sc.stand if a.stand is None else a.stand
     try:
         link = UdpLink(bind=(a.bind, a.port), sysid=a.sysid, compid=a.compid)
     except (OSError, OverflowError, ValueError) as e:
@@ -680,7 +593,7 @@ def main(argv: list[str] | None = None) -> int:
     faults = FaultSpec(a.loss, a.dup, a.reorder, a.delay / 1000.0, a.fault_seed)
     bridge = Bridge(plant, initial, rate, REALTIME_MODE if a.realtime else LOCKSTEP_MODE, link,
                     substeps=a.substeps, resend_timeout=a.resend_timeout, quiet=a.quiet, log=err,
-                    faults=faults)
+                    faults=faults, stand=stand)
 
     def on_signal(signum: int, frame: object) -> None:
         bridge.stop()
@@ -693,7 +606,8 @@ def main(argv: list[str] | None = None) -> int:
             pass
     host, port = link.address
     bridge._notice(f"{sc.name}: m={plant.m:g} kg g={plant.g:g} m/s^2 J={plant.J}, "
-                   f"{bridge.mode} at {bridge.rate:g} Hz (dt {bridge.dt_us} us); listening on "
+                   f"{bridge.mode} at {bridge.rate:g} Hz (dt {bridge.dt_us} us)"
+                   f"{', on a stand until the maneuver starts' if stand else ''}; listening on "
                    f"{host}:{port}, waiting for the firmware's HEARTBEAT")
     if faults.active:
         bridge._notice(f"injecting link faults: loss {a.loss:g}, dup {a.dup:g}, reorder "

@@ -3,9 +3,9 @@
     r' = v,                      m v' = u R(eta) e3 - m g e3
     eta' = H(eta) omega,         J omega' = -omega x (J omega) + tau
 
-World frame ENU (z up), body FLU, SI units, radians. The state is a flat 12-tuple
-(x, y, z, vx, vy, vz, phi, theta, psi, p, q, r) so that the same right-hand side serves the
-fixed-step integrator here and scipy's solve_ivp in the continuous reference. The inputs
+World frame ENU (z up), body FLU, SI units, radians. The state is fcu.contracts.VehicleState,
+a NamedTuple (x, y, z, vx, vy, vz, phi, theta, psi, p, q, r), so that the same right-hand side
+serves the fixed-step integrator here and scipy's solve_ivp in the continuous reference. The inputs
 (u [N], tau [N m]) are held constant over a step (zero-order hold); a step may be split into
 ``substeps`` RK4 sub-steps.
 
@@ -18,30 +18,58 @@ its thrust lifts it. Nothing flies that low in the built-in scenarios.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-State = tuple[float, ...]  # 12 floats, see module docstring
+from fcu.contracts import VehicleState
+from fcu.params import ParamDef
+
+State = VehicleState
 
 GROUND_Z = 0.0  # [m] the ground plane z = 0 (ENU, up): the local origin is on the ground
+
+#: The true vehicle: the plant's own table (scenario keys ``vehicle.*``), never the firmware's
+#: (the firmware adapts the mass). Bounds keep a scenario physical.
+VEHICLE: tuple[ParamDef, ...] = (
+    ParamDef("SIM_MASS", "kg", 2.0, 0.01, 1000.0, "vehicle.m", "mass m of the vehicle (2.1)"),
+    ParamDef("SIM_G", "m/s^2", 9.8, 0.1, 100.0, "vehicle.g", "gravitational acceleration g"),
+    ParamDef("SIM_JXX", "kg m^2", 0.005, 1e-6, 100.0, "vehicle.J.0", "roll inertia Jxx"),
+    ParamDef("SIM_JYY", "kg m^2", 0.005, 1e-6, 100.0, "vehicle.J.1", "pitch inertia Jyy"),
+    ParamDef("SIM_JZZ", "kg m^2", 0.005, 1e-6, 100.0, "vehicle.J.2", "yaw inertia Jzz"),
+)
+VEHICLE_BY_KEY = {p.key: p for p in VEHICLE}
 
 
 @dataclass(frozen=True, slots=True)
 class PlantParams:
     """Physical parameters: mass m [kg], gravity g [m/s^2], diagonal inertia J [kg m^2]."""
 
-    m: float = 2.0
-    g: float = 9.8
-    J: tuple[float, float, float] = (0.005, 0.005, 0.005)
+    m: float
+    g: float
+    J: tuple[float, float, float]
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, float] | None = None) -> PlantParams:
+        """From ``{SIM_*: value}``; missing names take the VEHICLE table's defaults."""
+        v = {p.name: p.default for p in VEHICLE}
+        v.update(values or {})
+        return cls(v["SIM_MASS"], v["SIM_G"], (v["SIM_JXX"], v["SIM_JYY"], v["SIM_JZZ"]))
+
+    @classmethod
+    def default(cls) -> PlantParams:
+        """The VEHICLE table's defaults (the paper's quadrotor)."""
+        return cls.from_values()
 
 
-def make_state(r=(0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0), eta=(0.0, 0.0, 0.0),
-               omega=(0.0, 0.0, 0.0)) -> State:
+def make_state(r: Sequence[float] = (0.0, 0.0, 0.0), v: Sequence[float] = (0.0, 0.0, 0.0),
+               eta: Sequence[float] = (0.0, 0.0, 0.0),
+               omega: Sequence[float] = (0.0, 0.0, 0.0)) -> VehicleState:
     """Pack position [m], velocity [m/s], Euler angles [rad], body rates [rad/s] into a state."""
-    return (*map(float, r), *map(float, v), *map(float, eta), *map(float, omega))
+    return VehicleState.of(r, v, eta, omega)
 
 
-def derivatives(s: State | list[float], u: float, tau: tuple[float, float, float],
-                P: PlantParams) -> State:
+def derivatives(s: Sequence[float], u: float, tau: tuple[float, float, float],
+                P: PlantParams) -> tuple[float, ...]:
     """Right-hand side of (2.1)."""
     _, _, _, vx, vy, vz, phi, theta, psi, p, q, r = s
     cf, sf = math.cos(phi), math.sin(phi)
@@ -65,8 +93,8 @@ def derivatives(s: State | list[float], u: float, tau: tuple[float, float, float
     return (vx, vy, vz, ax, ay, az, dphi, dtheta, dpsi, dp, dq, dr)
 
 
-def rk4_step(s: State, u: float, tau: tuple[float, float, float], P: PlantParams, dt: float,
-             substeps: int = 1) -> State:
+def rk4_step(s: VehicleState, u: float, tau: tuple[float, float, float], P: PlantParams,
+             dt: float, substeps: int = 1) -> VehicleState:
     """Advance the state by dt [s] with (u, tau) held, using ``substeps`` classical RK4 steps.
 
     The textbook stages ``x + (0.5 h) k`` and ``x + (h / 6)(k1 + 2 k2 + 2 k3 + k4)``, with the
@@ -81,16 +109,19 @@ def rk4_step(s: State, u: float, tau: tuple[float, float, float], P: PlantParams
         k2 = derivatives([x + hh * d for x, d in zip(s, k1)], u, tau, P)
         k3 = derivatives([x + hh * d for x, d in zip(s, k2)], u, tau, P)
         k4 = derivatives([x + h * d for x, d in zip(s, k3)], u, tau, P)
-        s = tuple([x + h6 * (a + 2.0 * b + 2.0 * c + d)
+        s = _make([x + h6 * (a + 2.0 * b + 2.0 * c + d)
                    for x, a, b, c, d in zip(s, k1, k2, k3, k4)])
     return s
 
 
-def ground_contact(s: State, z_ground: float = GROUND_Z) -> State:
+_make = VehicleState._make
+
+
+def ground_contact(s: VehicleState, z_ground: float = GROUND_Z) -> VehicleState:
     """The state after meeting the ground plane z = ``z_ground`` [m] (ENU): below it, or on it
     and moving down, the vehicle is put on it at rest and level, keeping x, y and its heading;
     otherwise ``s`` itself (the same object: the flight above the ground is untouched)."""
     z, vz = s[2], s[5]
     if z > z_ground or (z == z_ground and vz >= 0.0):
         return s
-    return (s[0], s[1], float(z_ground), 0.0, 0.0, 0.0, 0.0, 0.0, s[8], 0.0, 0.0, 0.0)
+    return VehicleState(s[0], s[1], float(z_ground), 0.0, 0.0, 0.0, 0.0, 0.0, s[8], 0.0, 0.0, 0.0)

@@ -8,7 +8,10 @@ file and raises ScenarioError naming the first bad field; nothing is run or writ
 Sections:
   [vehicle]    m [kg], g [m/s^2], J = [Jxx, Jyy, Jzz] [kg m^2]  (the plant; the firmware never
                sees m)
-  [initial]    r [m], v [m/s] (ENU), eta [rad] (ZYX Euler), omega [rad/s] (FLU body rates)
+  [initial]    r [m], v [m/s] (ENU), eta [rad] (ZYX Euler), omega [rad/s] (FLU body rates),
+               stand (true: the vehicle is held at this state on a test stand until the
+               maneuver starts, so t = 0 of every output is this state; default false: the
+               plant integrates as soon as the firmware is armed)
   [controller] c1 c2 c3 c4 d1 lambda gamma p kappa2 kappa3 k_hat0 rho0 g J
   [limits]     k_hat_min k_hat_max thrust_min thrust_max tilt_max theta_max fz_min
   [path]       min_drho check_span, and [path.x|y|z] const, terms = [{f, a, b, c}, ...]
@@ -19,6 +22,10 @@ Sections:
                (ENU metres; speed [m/s], optional, from that waypoint on): fly a waypoint
                spline (uploaded with the mission protocol) instead of the [path] terms
   [run]        duration [s], rate [Hz]
+
+The vehicle's values are bounded by the plant's table (sim_bridge.plant.VEHICLE), the
+controller's by the parameter table; a mission holds at most MAX_MISSION_ITEMS items, as the
+firmware's store does.
 """
 
 from __future__ import annotations
@@ -30,8 +37,14 @@ from importlib import resources
 from pathlib import Path as FsPath
 from typing import Any
 
+from pymavlink.dialects.v20 import common as M
+
 from fcu import params as ptable
-from sim_bridge.plant import GROUND_Z, PlantParams, State, make_state
+from fcu.mavlink.mission_item import MissionItem
+from fcu.modules.navigator.mission import MAX_MISSION_ITEMS, build_plan
+from fcu.modules.navigator.param_path import path_flyability, path_problem
+from fcu.platform.argtypes import RATE_HZ
+from sim_bridge.plant import GROUND_Z, VEHICLE, PlantParams, VehicleState, make_state
 
 TOP_KEYS = {"name", "description", "vehicle", "initial", "controller", "limits", "path", "speed",
             "yaw", "landing", "mission", "run"}
@@ -54,29 +67,32 @@ class Scenario:
     name: str
     source: str
     plant: PlantParams
-    initial: State
+    initial: VehicleState
     params: dict[str, float] = field(default_factory=dict)
     duration: float = 200.0
     rate: float = 500.0
     description: str = ""
     #: waypoint mission: ((east, north, up) [m], speed from this waypoint on [m/s] or None)
     waypoints: tuple[tuple[tuple[float, float, float], float | None], ...] = ()
+    stand: bool = False  # held at the initial state until the maneuver starts
 
-    def mission_items(self) -> list:
-        """The mission as MAVLink items: NAV_WAYPOINT (MAV_FRAME_LOCAL_ENU) per waypoint, and a
-        DO_CHANGE_SPEED after each waypoint that sets a speed."""
-        from pymavlink.dialects.v20 import common as M
+    def mission_items(self) -> list[MissionItem]:
+        """The mission as MAVLink items (see ``mission_items``)."""
+        return mission_items(self.waypoints)
 
-        from fcu.modules.gcs.mission_server import MissionItem
 
-        items = []
-        for (e, n, u), speed in self.waypoints:
-            items.append(MissionItem.waypoint(len(items), e, n, u))
-            if speed is not None:
-                items.append(MissionItem(seq=len(items), frame=M.MAV_FRAME_MISSION,
-                                         command=M.MAV_CMD_DO_CHANGE_SPEED, param1=1.0,
-                                         param2=speed, param3=-1.0))
-        return items
+def mission_items(waypoints: tuple | list) -> list[MissionItem]:
+    """Waypoints ((e, n, u) [m], speed [m/s] or None) as MAVLink items: NAV_WAYPOINT
+    (MAV_FRAME_LOCAL_ENU) per waypoint, and a DO_CHANGE_SPEED after each waypoint that sets a
+    speed."""
+    items: list[MissionItem] = []
+    for (e, n, u), speed in waypoints:
+        items.append(MissionItem.waypoint(len(items), e, n, u))
+        if speed is not None:
+            items.append(MissionItem(seq=len(items), frame=M.MAV_FRAME_MISSION,
+                                     command=M.MAV_CMD_DO_CHANGE_SPEED, param1=1.0,
+                                     param2=speed, param3=-1.0))
+    return items
 
 
 def builtin_names() -> list[str]:
@@ -128,47 +144,71 @@ def _vec3(source: str, where: str, x: Any, positive: bool = False) -> tuple[floa
     return (a, b, c)
 
 
+def _keys(source: str, where: str, t: dict, allowed: set[str] | tuple[str, ...]) -> None:
+    for k in t:
+        if k not in allowed:
+            raise ScenarioError(source, f"{where}.{k}" if where else k, f"unknown key (expected "
+                                f"one of: {', '.join(sorted(allowed))})")
+
+
 def _table(source: str, doc: dict, name: str, allowed: set[str]) -> dict:
     t = doc.get(name, {})
     if not isinstance(t, dict):
         raise ScenarioError(source, name, "must be a table")
-    for k in t:
-        if k not in allowed:
-            raise ScenarioError(source, f"{name}.{k}", f"unknown key (expected one of: "
-                                f"{', '.join(sorted(allowed))})")
+    _keys(source, name, t, allowed)
     return t
 
 
-def _section_keys(section: str) -> set[str]:
-    """Scenario keys of one section of the parameter table (vectors collapsed: J.0 -> J)."""
-    keys = set()
-    for p in ptable.PARAMS:
-        parts = p.key.split(".")
-        if parts[0] == section:
-            keys.add(parts[1])
-    return keys
+def _section_keys(section: str, rows: tuple[ptable.ParamDef, ...] = ptable.PARAMS) -> set[str]:
+    """Scenario keys of one section of a parameter table (vectors collapsed: J.0 -> J)."""
+    return {p.key.split(".")[1] for p in rows if p.key.split(".")[0] == section}
 
 
-def parse_scenario(doc: dict, source: str) -> Scenario:
-    """Validate a parsed TOML document and build the Scenario. Raises ScenarioError."""
-    for k in doc:
-        if k not in TOP_KEYS:
-            raise ScenarioError(source, k, f"unknown key (expected one of: "
-                                f"{', '.join(sorted(TOP_KEYS))})")
-    name = doc.get("name", FsPath(source).stem)
-    if not isinstance(name, str):
-        raise ScenarioError(source, "name", "must be a string")
-    desc = doc.get("description", "")
-    if not isinstance(desc, str):
-        raise ScenarioError(source, "description", "must be a string")
+class _Values:
+    """The parameter values a scenario sets, checked against their table rows as they come."""
 
-    veh = _table(source, doc, "vehicle", {"m", "g", "J"})
-    plant = PlantParams(
-        m=_number(source, "vehicle.m", veh.get("m", 2.0), positive=True),
-        g=_number(source, "vehicle.g", veh.get("g", 9.8), positive=True),
-        J=_vec3(source, "vehicle.J", veh.get("J", [0.005, 0.005, 0.005]), positive=True),
-    )
-    ini = _table(source, doc, "initial", {"r", "v", "eta", "omega"})
+    def __init__(self, source: str, by_key: dict[str, ptable.ParamDef]) -> None:
+        self.source = source
+        self.by_key = by_key
+        self.values: dict[str, float] = {}
+
+    def put(self, key: str, x: Any, where: str | None = None) -> None:
+        p = self.by_key[key]
+        where = where or key
+        if p.kind == "i" and isinstance(x, str):
+            raise ScenarioError(self.source, where, f"must be a number, got {x!r}")
+        xv = _number(self.source, where, x)
+        reason = p.check(xv)
+        if reason:
+            raise ScenarioError(self.source, where, reason)
+        self.values[p.name] = xv
+
+    def section(self, doc: dict, section: str, allowed: set[str] | None = None) -> None:
+        """Every key of a flat section ([controller], [limits], [yaw], [landing], [vehicle]),
+        vectors (J) as three rows."""
+        rows = tuple(self.by_key.values())
+        t = _table(self.source, doc, section, allowed or _section_keys(section, rows))
+        for k, x in t.items():
+            key = f"{section}.{k}"
+            if isinstance(x, list):
+                if f"{key}.0" not in self.by_key:
+                    raise ScenarioError(self.source, key, "must be a number")
+                for i, e in enumerate(_vec3(self.source, key, x)):
+                    self.put(f"{key}.{i}", e, where=f"{key}[{i}]")
+            elif key not in self.by_key:
+                raise ScenarioError(self.source, key, "must be a list of 3 numbers")
+            else:
+                self.put(key, x)
+
+
+def _plant(source: str, doc: dict) -> PlantParams:
+    vals = _Values(source, {p.key: p for p in VEHICLE})
+    vals.section(doc, "vehicle")
+    return PlantParams.from_values(vals.values)
+
+
+def _initial(source: str, doc: dict) -> tuple[VehicleState, bool]:
+    ini = _table(source, doc, "initial", {"r", "v", "eta", "omega", "stand"})
     z = [0.0, 0.0, 0.0]
     eta = _vec3(source, "initial.eta", ini.get("eta", z))
     if abs(eta[1]) >= math.pi / 2:
@@ -177,148 +217,167 @@ def parse_scenario(doc: dict, source: str) -> Scenario:
     initial = make_state(_vec3(source, "initial.r", ini.get("r", z)),
                          _vec3(source, "initial.v", ini.get("v", z)), eta,
                          _vec3(source, "initial.omega", ini.get("omega", z)))
-    if initial[2] < GROUND_Z:
+    if initial.z < GROUND_Z:
         raise ScenarioError(source, "initial.r[2]", f"the vehicle must start on or above the "
-                            f"ground plane z = {GROUND_Z:g} m (ENU, up), got {initial[2]:g}")
+                            f"ground plane z = {GROUND_Z:g} m (ENU, up), got {initial.z:g}")
+    stand = ini.get("stand", False)
+    if not isinstance(stand, bool):
+        raise ScenarioError(source, "initial.stand", f"must be true or false, got {stand!r}")
+    return initial, stand
 
-    values: dict[str, float] = {}
 
-    def put(key: str, x: Any) -> None:
-        p = ptable.BY_KEY[key]
-        if p.kind == "i" and isinstance(x, str):
-            raise ScenarioError(source, key, f"must be a number, got {x!r}")
-        xv = _number(source, key, x)
-        reason = p.check(xv)
-        if reason:
-            raise ScenarioError(source, key, reason)
-        values[p.name] = xv
-
-    for section in ("controller", "limits", "yaw", "landing"):
-        t = _table(source, doc, section, _section_keys(section))
-        for k, x in t.items():
-            if isinstance(x, list):
-                if not any(f"{section}.{k}.{i}" in ptable.BY_KEY for i in range(3)):
-                    raise ScenarioError(source, f"{section}.{k}", "must be a number")
-                for i, e in enumerate(_vec3(source, f"{section}.{k}", x)):
-                    put(f"{section}.{k}.{i}", e)
-            else:
-                if f"{section}.{k}" not in ptable.BY_KEY:
-                    raise ScenarioError(source, f"{section}.{k}", "must be a list of 3 numbers")
-                put(f"{section}.{k}", x)
-
-    spd = _table(source, doc, "speed", _section_keys("speed"))
+def _speed(vals: _Values, doc: dict) -> None:
+    spd = _table(vals.source, doc, "speed", _section_keys("speed"))
     for k, x in spd.items():
-        if k == "mode":
-            if x not in ptable.SPEED_MODES:
-                raise ScenarioError(source, "speed.mode", f"must be 'rate' or 'speed', got {x!r}")
-            values["SPD_MODE"] = float(ptable.SPEED_MODES[x])
+        if k != "mode":
+            vals.put(f"speed.{k}", x)
+        elif x in ptable.SPEED_MODES:
+            vals.values["SPD_MODE"] = float(ptable.SPEED_MODES[x])
         else:
-            put(f"speed.{k}", x)
+            raise ScenarioError(vals.source, "speed.mode", f"must be 'rate' or 'speed', got {x!r}")
 
-    pth = _table(source, doc, "path", {"min_drho", "check_span", *ptable.AXES})
+
+def _path_term(vals: _Values, axis: str, i: int, term: Any) -> None:
+    source = vals.source
+    base = f"path.{axis}.terms.{i}"
+    where = f"path.{axis}.terms[{i}]"
+    if not isinstance(term, dict):
+        raise ScenarioError(source, where, "must be a table {f, a, b, c}")
+    _keys(source, where, term, ("f", "a", "b", "c"))
+    f = term.get("f")
+    if f not in ptable.FUNCTION_CODES or f == "off":
+        names = ", ".join(n for n in ptable.FUNCTION_CODES if n != "off")
+        raise ScenarioError(source, f"{where}.f", f"must be one of {names}, got {f!r}")
+    vals.values[ptable.BY_KEY[f"{base}.f"].name] = float(ptable.FUNCTION_CODES[f])
+    for k in ("a", "b", "c"):
+        vals.put(f"{base}.{k}", term.get(k, 0.0), where=f"{where}.{k}")
+
+
+def _path_axis(vals: _Values, axis: str, ax: Any) -> None:
+    source = vals.source
+    if not isinstance(ax, dict):
+        raise ScenarioError(source, f"path.{axis}", "must be a table with const and terms")
+    _keys(source, f"path.{axis}", ax, ("const", "terms"))
+    vals.put(f"path.{axis}.const", ax.get("const", 0.0))
+    terms = ax.get("terms", [])
+    if not isinstance(terms, list):
+        raise ScenarioError(source, f"path.{axis}.terms", "must be a list of tables")
+    if len(terms) > ptable.MAX_TERMS:
+        raise ScenarioError(source, f"path.{axis}.terms",
+                            f"at most {ptable.MAX_TERMS} terms per axis, got {len(terms)}")
+    for i in range(ptable.MAX_TERMS):
+        if i < len(terms):
+            _path_term(vals, axis, i, terms[i])
+        else:  # unused slots are switched off
+            vals.values[ptable.BY_KEY[f"path.{axis}.terms.{i}.f"].name] = 0.0
+
+
+def _path(vals: _Values, doc: dict) -> None:
+    pth = _table(vals.source, doc, "path", {"min_drho", "check_span", *ptable.AXES})
     for k in ("min_drho", "check_span"):
         if k in pth:
-            put(f"path.{k}", pth[k])
+            vals.put(f"path.{k}", pth[k])
     for axis in ptable.AXES:
-        if axis not in pth:
-            continue
-        ax = pth[axis]
-        if not isinstance(ax, dict):
-            raise ScenarioError(source, f"path.{axis}", "must be a table with const and terms")
-        for k in ax:
-            if k not in ("const", "terms"):
-                raise ScenarioError(source, f"path.{axis}.{k}", "unknown key (expected one of: "
-                                    "const, terms)")
-        put(f"path.{axis}.const", ax.get("const", 0.0))
-        terms = ax.get("terms", [])
-        if not isinstance(terms, list):
-            raise ScenarioError(source, f"path.{axis}.terms", "must be a list of tables")
-        if len(terms) > ptable.MAX_TERMS:
-            raise ScenarioError(source, f"path.{axis}.terms",
-                                f"at most {ptable.MAX_TERMS} terms per axis, got {len(terms)}")
-        for i in range(ptable.MAX_TERMS):
-            base = f"path.{axis}.terms.{i}"
-            if i >= len(terms):  # unused slots are switched off
-                values[ptable.BY_KEY[f"{base}.f"].name] = 0.0
-                continue
-            term = terms[i]
-            where = f"path.{axis}.terms[{i}]"
-            if not isinstance(term, dict):
-                raise ScenarioError(source, where, "must be a table {f, a, b, c}")
-            for k in term:
-                if k not in ("f", "a", "b", "c"):
-                    raise ScenarioError(source, f"{where}.{k}", "unknown key (expected one of: "
-                                        "f, a, b, c)")
-            f = term.get("f")
-            if f not in ptable.FUNCTION_CODES or f == "off":
-                names = ", ".join(n for n in ptable.FUNCTION_CODES if n != "off")
-                raise ScenarioError(source, f"{where}.f", f"must be one of {names}, got {f!r}")
-            values[ptable.BY_KEY[f"{base}.f"].name] = float(ptable.FUNCTION_CODES[f])
-            for k in ("a", "b", "c"):
-                try:
-                    put(f"{base}.{k}", term.get(k, 0.0))
-                except ScenarioError as e:
-                    raise ScenarioError(source, f"{where}.{k}", e.message) from None
+        if axis in pth:
+            _path_axis(vals, axis, pth[axis])
 
-    errs = ptable.validate(values)
+
+def _full_table(vals: _Values) -> dict[str, float]:
+    """Every parameter (defaults where the file says nothing), checked as a whole table."""
+    source = vals.source
+    errs = ptable.validate(vals.values)
     if errs:
         raise ScenarioError(source, "limits", errs[0])
     full = ptable.defaults()
-    full.update(values)
+    full.update(vals.values)
     if not (full["LIM_KHAT_MIN"] <= full["MAN_KHAT0"] <= full["LIM_KHAT_MAX"]):
         raise ScenarioError(source, "controller.k_hat0", f"{full['MAN_KHAT0']!r} is outside "
                             f"[k_hat_min, k_hat_max] = [{full['LIM_KHAT_MIN']:g}, "
                             f"{full['LIM_KHAT_MAX']:g}]")
-    problem = ptable.path_problem(full)
+    problem = path_problem(full)
     if problem:
         raise ScenarioError(source, "path", problem)
+    return full
 
-    waypoints = []
+
+def _waypoint(source: str, i: int, w: Any) -> tuple[tuple[float, float, float], float | None]:
+    where = f"mission.waypoints[{i}]"
+    if not isinstance(w, dict):
+        raise ScenarioError(source, where, "must be a table {x, y, z[, speed]}")
+    _keys(source, where, w, ("x", "y", "z", "speed"))
+    x, y, z = (_number(source, f"{where}.{k}", w.get(k)) for k in ("x", "y", "z"))
+    sp = w.get("speed")
+    return (x, y, z), (None if sp is None else _number(source, f"{where}.speed", sp,
+                                                       positive=True))
+
+
+def _mission(vals: _Values, doc: dict) -> tuple:
+    """The [mission] section: its MIS_ values, and the waypoints (checked as the firmware's
+    upload checks them: capacity, then the flight plan)."""
+    source = vals.source
     mis = _table(source, doc, "mission", _section_keys("mission") | {"waypoints"})
     for k, x in mis.items():
         if k != "waypoints":
-            put(f"mission.{k}", x)
-    if "mission" in doc:
-        full.update(values)
-        wps = mis.get("waypoints")
-        if not isinstance(wps, list) or len(wps) < 2:
-            raise ScenarioError(source, "mission.waypoints", "must be a list of at least 2 "
-                                "waypoints {x, y, z[, speed]}")
-        for i, w in enumerate(wps):
-            where = f"mission.waypoints[{i}]"
-            if not isinstance(w, dict):
-                raise ScenarioError(source, where, "must be a table {x, y, z[, speed]}")
-            for k in w:
-                if k not in ("x", "y", "z", "speed"):
-                    raise ScenarioError(source, f"{where}.{k}", "unknown key (expected one "
-                                        "of: x, y, z, speed)")
-            pos = tuple(_number(source, f"{where}.{k}", w.get(k)) for k in ("x", "y", "z"))
-            sp = w.get("speed")
-            if sp is not None:
-                sp = _number(source, f"{where}.speed", sp, positive=True)
-            waypoints.append((pos, sp))
-        from fcu.modules.gcs.mission_server import MissionItem
-        from fcu.modules.navigator.mission import build_plan
+            vals.put(f"mission.{k}", x)
+    if "mission" not in doc:
+        return ()
+    wps = mis.get("waypoints")
+    if not isinstance(wps, list) or len(wps) < 2:
+        raise ScenarioError(source, "mission.waypoints", "must be a list of at least 2 "
+                            "waypoints {x, y, z[, speed]}")
+    waypoints = tuple(_waypoint(source, i, w) for i, w in enumerate(wps))
+    try:
+        items = [MissionItem.coerce(it) for it in mission_items(waypoints)]
+    except ValueError as e:
+        raise ScenarioError(source, "mission.waypoints", str(e)) from None
+    if len(items) > MAX_MISSION_ITEMS:
+        raise ScenarioError(source, "mission.waypoints", f"{len(items)} mission items, more "
+                            f"than the firmware stores ({MAX_MISSION_ITEMS})")
+    full = ptable.defaults()
+    full.update(vals.values)
+    plan = build_plan(items, full)
+    if isinstance(plan, str):
+        raise ScenarioError(source, "mission", plan)
+    return waypoints
 
-        items = Scenario("", source, plant, initial, waypoints=tuple(waypoints)).mission_items()
-        try:
-            items = [MissionItem.coerce(it) for it in items]
-        except ValueError as e:
-            raise ScenarioError(source, "mission.waypoints", str(e)) from None
-        plan = build_plan(items, full)
-        if isinstance(plan, str):
-            raise ScenarioError(source, "mission", plan)
 
-    if not waypoints:  # the PTH_ path is flown: its tilt and thrust demand (the firmware's
-        full.update(values)  # start check, fcu.params.path_flyability)
-        problem = ptable.path_flyability(full)
-        if problem:
-            raise ScenarioError(source, "path", problem)
-
+def _run(source: str, doc: dict) -> tuple[float, float]:
     run = _table(source, doc, "run", {"duration", "rate"})
     duration = _number(source, "run.duration", run.get("duration", 200.0), positive=True)
     rate = _number(source, "run.rate", run.get("rate", 500.0), positive=True)
-    full.update(values)
+    if not RATE_HZ[0] <= rate <= RATE_HZ[1]:
+        raise ScenarioError(source, "run.rate", f"must be within [{RATE_HZ[0]:g}, "
+                            f"{RATE_HZ[1]:g}] Hz, got {rate:g}")
+    return duration, rate
+
+
+def _text(source: str, doc: dict, key: str, default: str) -> str:
+    v = doc.get(key, default)
+    if not isinstance(v, str):
+        raise ScenarioError(source, key, "must be a string")
+    return v
+
+
+def parse_scenario(doc: dict, source: str) -> Scenario:
+    """Validate a parsed TOML document and build the Scenario. Raises ScenarioError."""
+    _keys(source, "", doc, TOP_KEYS)
+    name = _text(source, doc, "name", FsPath(source).stem)
+    desc = _text(source, doc, "description", "")
+    plant = _plant(source, doc)
+    initial, stand = _initial(source, doc)
+    vals = _Values(source, ptable.BY_KEY)
+    for section in ("controller", "limits", "yaw", "landing"):
+        vals.section(doc, section)
+    _speed(vals, doc)
+    _path(vals, doc)
+    full = _full_table(vals)
+    waypoints = _mission(vals, doc)
+    full.update(vals.values)
+    if not waypoints:  # the PTH_ path is flown: its tilt and thrust demand (the start check)
+        problem = path_flyability(full)
+        if problem:
+            raise ScenarioError(source, "path", problem)
+    duration, rate = _run(source, doc)
     return Scenario(name=name, source=source, plant=plant, initial=initial, params=full,
-                    duration=duration, rate=rate, description=desc,
-                    waypoints=tuple(waypoints))
+                    duration=duration, rate=rate, description=desc, waypoints=waypoints,
+                    stand=stand)

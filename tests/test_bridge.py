@@ -25,6 +25,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from fcu.contracts import ActuatorOutputs, Wrench
 from fcu.mavlink import plant_messages as wire
 from fcu.mavlink.link import UdpLink
 from sim_bridge.bridge import Bridge
@@ -120,7 +121,8 @@ class FakeFirmware:
 
     def answer(self, t: int, u: float = 0.0, tau: tuple[float, float, float] = (0.0, 0.0, 0.0),
                armed: bool = True, auto: bool = True, lockstep: bool = True) -> None:
-        self.link.send(wire.actuator_message(t, u, tau, armed, auto, lockstep))
+        self.link.send(wire.actuator_message(ActuatorOutputs(t, Wrench(u, tau), armed, auto,
+                                                             lockstep)))
 
     def odometry(self, timeout: float = 1.0) -> mavlink.MAVLink_odometry_message | None:
         """The next ODOMETRY (resends included), or None after ``timeout`` [s]."""
@@ -388,8 +390,8 @@ def test_garbage_and_odd_messages_do_not_break_lockstep() -> None:
             for _ in range(5):
                 m = fw.step(m)
             # random bytes, MAVLink-looking prefixes and truncated frames, from two sockets
-            valid = fw.link.pack(wire.actuator_message(m.time_usec, 5.0, (0, 0, 0), True, True,
-                                                       True))
+            valid = fw.link.pack(wire.actuator_message(ActuatorOutputs(
+                m.time_usec, Wrench(5.0, (0, 0, 0)), True, True, True)))
             for i in range(300):
                 n = rng.randrange(0, 300)
                 data = bytes(rng.randrange(256) for _ in range(n))
@@ -405,7 +407,8 @@ def test_garbage_and_odd_messages_do_not_break_lockstep() -> None:
             fw.link.send(mavlink.MAVLink_command_long_message(1, 51, 400, 0, 1, 0, 0, 0, 0, 0,
                                                               0))
             stranger = UdpLink(bind=("127.0.0.1", 0), remote=("127.0.0.1", b.port))
-            stranger.send(wire.actuator_message(m.time_usec, 5.0, (0, 0, 0), True, True, True))
+            stranger.send(wire.actuator_message(ActuatorOutputs(
+                m.time_usec, Wrench(5.0, (0, 0, 0)), True, True, True)))
             stranger.close()
             r = fw.odometry(1.0)  # the stranger's reply did not count: a resend
             assert r is not None and r.time_usec == m.time_usec
@@ -477,7 +480,7 @@ def test_realtime_free_runs_on_the_wall_clock() -> None:
 # -- in process ------------------------------------------------------------------------------
 def test_bridge_class_step_by_step() -> None:
     link = UdpLink(bind=("127.0.0.1", 0))
-    bridge = Bridge(PlantParams(), make_state(r=(0.0, 0.0, Z0)), 500.0, "lockstep", link,
+    bridge = Bridge(PlantParams.default(), make_state(r=(0.0, 0.0, Z0)), 500.0, "lockstep", link,
                     resend_timeout=0.01, quiet=True)
     fw = FakeFirmware(link.address[1])
     try:
@@ -498,9 +501,9 @@ def test_bridge_class_step_by_step() -> None:
         fw.close()
         link.close()
     with pytest.raises(ValueError):
-        Bridge(PlantParams(), INITIAL, 0.0, "lockstep", link)
+        Bridge(PlantParams.default(), INITIAL, 0.0, "lockstep", link)
     with pytest.raises(ValueError):
-        Bridge(PlantParams(), INITIAL, 500.0, "warp", link)
+        Bridge(PlantParams.default(), INITIAL, 500.0, "warp", link)
 
 
 def test_lockstep_throughput() -> None:

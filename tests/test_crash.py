@@ -32,7 +32,7 @@ from fcu.mavlink.params_file import (
     format_params,
     read_params,
 )
-from fcu.modules.gcs.param_server import int32_to_wire
+from fcu.mavlink.text import int32_to_wire
 from groundstation.client.vehicle import VehicleClient, f32, wire_value
 from tests.stack import Fw, flying_stack, start_fw, stop
 

@@ -13,8 +13,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as M
 
-from fcu import params as ptable
 from fcu.modules.core import FirmwareCore
+from fcu.modules.navigator.param_path import (
+    path_flyability,
+    path_from_params,
+    speed_from_params,
+)
 from fcu.reference.flyability import flyability_problem, worst_demand
 from fcu.reference.path import Axis, Path, Term
 from fcu.reference.profiles import SpeedProfile
@@ -73,13 +77,13 @@ def test_the_reason_names_the_limit_the_demand_and_where():
 
 def test_paper_and_square_are_accepted_and_the_paper_demand_is_small():
     paper = load_scenario("paper").params
-    assert ptable.path_flyability(paper) is None
-    cfg = ptable.controller_config(paper)
-    d = worst_demand(cfg.path, cfg.speed, -200.0, 200.0, paper["MAN_G"],
+    assert path_flyability(paper) is None
+    d = worst_demand(path_from_params(paper), speed_from_params(paper), -200.0, 200.0,
+                     paper["MAN_G"],
                      1.0 / paper["MAN_KHAT0"])
     assert math.degrees(d.tilt) < 1.0 and d.thrust < 12.3 and d.fz_min > 9.7
     square = load_scenario("square")  # a mission: its PTH_ path is not flown, but is fine too
-    assert square.waypoints and ptable.path_flyability(square.params) is None
+    assert square.waypoints and path_flyability(square.params) is None
 
 
 def test_start_refuses_an_unflyable_parameter_path():

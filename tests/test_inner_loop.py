@@ -115,7 +115,7 @@ def test_lyapunov_3_21_rate_loop():
         J = (0.005, 0.007, 0.009)
         tau = torque(phi, theta, tuple(omega), tuple(eta_err), tuple(a3d), tuple(a3d_dot), J, c4)
         s = make_state(eta=(phi, theta, 0.3), omega=omega)
-        dw = np.array(derivatives(s, 0.0, tau, PlantParams(J=J))[9:12])
+        dw = np.array(derivatives(s, 0.0, tau, PlantParams(2.0, 9.8, J))[9:12])
         Vdot = eta_err @ eta_err_dot + w_err @ (dw - a3d_dot)
         want = -c3 * eta_err @ eta_err - c4 * w_err @ w_err + eta_err @ Hm @ b2
         assert Vdot == pytest.approx(want, abs=1e-10)

@@ -17,8 +17,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as M
 
-from fcu.control import Measurement
-from fcu.modules.core import LAND_TOUCH_M, FirmwareCore
+from fcu.modules.core import FirmwareCore
+from fcu.modules.navigator import LAND_TOUCH_M
 from fcu.reference.profiles import Descent
 from sim_bridge.plant import GROUND_Z, ground_contact, rk4_step
 from sim_bridge.scenario import ScenarioError, load_scenario
@@ -63,9 +63,9 @@ def fly_and_land(land_at_s: float, values: dict[str, float] | None = None):
             assert core.land() is None
             assert core.land() == "land refused: already landing"
             assert core.resume() == "continue refused: landing"
-        u, tau = core.on_state(k * dt_us, Measurement(s[0:3], s[3:6], s[6:9], s[9:12]))
+        w = core.step(k * dt_us, s.measurement())
         if core.armed:
-            s = ground_contact(rk4_step(s, u, tau, sc.plant, dt_us / 1e6))
+            s = ground_contact(rk4_step(s, w.u, w.tau, sc.plant, dt_us / 1e6))
         k += 1
     return core, rows, texts, s
 

@@ -23,11 +23,13 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as M
 
+from fcu.contracts import ZERO_WRENCH, ActuatorOutputs, Wrench
 from fcu.control import Measurement
 from fcu.mavlink import plant_messages as wire
 from fcu.mavlink.link import UdpLink
 from fcu.modules.core import FirmwareCore
 from fcu.modules.logger import read_log
+from fcu.modules.plant_link import LATE_WINDOW_US, Frame, FrameClock
 from groundstation.client.vehicle import VehicleClient
 from sim_bridge.bridge import Bridge, FaultInjector, FaultSpec, FaultStats
 from sim_bridge.plant import PlantParams, make_state
@@ -173,8 +175,8 @@ def test_delay_holds_each_state_frame_without_stalling_the_loop():
                     continue
                 now = time.monotonic()
                 gaps.append(now - t_reply)
-                fwl.send(wire.actuator_message(msg.time_usec, 19.6, (0.0, 0.0, 0.0), True,
-                                               True, True))
+                fwl.send(wire.actuator_message(ActuatorOutputs(
+                    msg.time_usec, Wrench(19.6, (0.0, 0.0, 0.0)), True, True, True)))
                 t_reply = now
             time.sleep(0.001)
         th.join(2.0)
@@ -365,50 +367,68 @@ def test_bad_failsafe_options_exit_2():
         assert r.returncode == 2 and name in lines[-1], (args, r.stderr)
 
 
-# -- the core: non-finite output failsafe, late frames, plant failsafe -------------------------
+# -- the core and the frame clock: non-finite output, late frames, failsafe, resets ---------
 def test_non_finite_measurement_zeroes_outputs_and_stops_the_maneuver():
     texts, rows = [], []
     core = FirmwareCore(notify=texts.append, log_row=rows.append)
     assert core.arm() is None and core.start() is None
-    u, _ = core.on_state(0, hover_meas())
-    assert u > 0 and core.running
+    w = core.step(0, hover_meas())
+    assert w.u > 0 and core.running
     nan = float("nan")
-    out = core.on_state(2000, Measurement((nan, 0.0, 0.5), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
-                                          (0.0, 0.0, 0.0)))
-    assert out == (0.0, (0.0, 0.0, 0.0)) and not core.running and core.c.nonfinite == 1
+    out = core.step(2000, Measurement((nan, 0.0, 0.5), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                                      (0.0, 0.0, 0.0)))
+    assert out == ZERO_WRENCH and not core.running and core.controller.c.nonfinite == 1
     assert texts == ["non-finite controller output: maneuver stopped, outputs zeroed"]
     assert len(rows) == 1  # the bad step is not logged
-    assert core.on_state(4000, hover_meas()) == (0.0, (0.0, 0.0, 0.0))  # stays stopped
+    assert core.step(4000, hover_meas()) == ZERO_WRENCH  # stays stopped
 
 
-def test_late_frame_is_not_a_reset_and_failsafe_freezes_the_maneuver_clock():
+def test_frame_clock_tells_new_duplicate_late_missed_and_reset_frames():
+    clock = FrameClock(2000)
+    t0 = 1_000_000
+    assert [clock.classify(t0 + k * 2000) for k in range(5)] == [Frame.NEW] * 5
+    assert clock.classify(t0 + 8000) is Frame.DUPLICATE  # a resend of the newest
+    assert clock.classify(t0 + 6000) is Frame.LATE  # a reordered datagram: the newer is in use
+    assert clock.classify(t0 + 14000) is Frame.NEW and clock.c.missed == 2
+    assert clock.classify(t0 + 14000 - LATE_WINDOW_US) is Frame.LATE  # at the window's edge
+    restart = t0 + 14000 - LATE_WINDOW_US - 2000
+    assert clock.classify(restart) is Frame.RESET  # beyond it
+    assert clock.classify(restart + 2000) is Frame.NEW  # the new clock goes on
+    c = clock.c
+    assert (c.frames, c.duplicates, c.late, c.resets, c.missed) == (11, 1, 2, 1, 2)
+    # a changed reset counter is a restarted plant whatever its time says
+    clock = FrameClock(2000)
+    assert clock.classify(0, 3) is Frame.NEW and clock.classify(2000, 3) is Frame.NEW
+    assert clock.classify(4000, 4) is Frame.RESET and clock.c.resets == 1
+
+
+def test_failsafe_freezes_the_maneuver_clock_and_the_controller():
     core = FirmwareCore()
     assert core.arm() is None and core.start() is None
     for k in range(5):
-        reply = core.on_state(k * 2000, hover_meas())
-    st = core.st
-    assert core.on_state(6000, hover_meas()) == reply  # a late (reordered) frame
-    assert core.c.late == 1 and core.c.resets == 0 and core.running and core.st is st
+        core.step(k * 2000, hover_meas())
     # failsafe: hover thrust of the estimated mass, no torque, nothing advances
-    u, tau = core.failsafe_hold()
-    assert u == pytest.approx(9.8 / core.st.k_hat) and tau == (0.0, 0.0, 0.0)
-    assert core.c.failsafes == 1 and core.failsafe_hold() == (u, tau) and core.c.failsafes == 1
+    w = core.failsafe_hold()
+    assert w.u == pytest.approx(9.8 / core.st.k_hat) and w.tau == (0.0, 0.0, 0.0)
+    assert core.failsafes == 1 and core.failsafe_hold() == w and core.failsafes == 1
+    assert core.status().failsafe
     t_frozen = core.t
     core.failsafe_clear()
-    core.on_state(8000 + 2_000_000, hover_meas())  # 2 s later
-    assert core.t == pytest.approx(t_frozen + 0.002) and core.c.missed == 0
-    core.on_state(8000 + 2_002_000, hover_meas())
+    assert not core.status().failsafe
+    core.step(8000 + 2_000_000, hover_meas())  # 2 s later
+    assert core.t == pytest.approx(t_frozen + 0.002)
+    core.step(8000 + 2_002_000, hover_meas())
     assert core.t == pytest.approx(t_frozen + 0.004)
 
 
-def test_time_going_back_beyond_the_late_window_is_a_reset():
+def test_a_plant_reset_stops_the_maneuver():
     texts = []
     core = FirmwareCore(notify=texts.append)
     assert core.arm() is None and core.start() is None
     for k in range(100):
-        core.on_state(1_000_000 + k * 2000, hover_meas())
-    assert core.on_state(0, hover_meas()) == (0.0, (0.0, 0.0, 0.0))  # a restarted plant
-    assert core.c.resets == 1 and core.c.late == 0 and not core.running
+        core.step(1_000_000 + k * 2000, hover_meas())
+    core.plant_reset()
+    assert core.step(0, hover_meas()) == ZERO_WRENCH and not core.running and core.armed
     assert texts == ["plant reset detected (time went backwards): maneuver stopped"]
 
 
@@ -505,7 +525,7 @@ def test_a_resent_frame_gets_the_answer_it_had_even_after_arming(tmp_path):
     try:
         fw = start_fw(tmp_path / "fw", plant.address[1])
         try:
-            state = (0.0, 0.0, 0.5) + (0.0,) * 9
+            state = make_state((0.0, 0.0, 0.5))
 
             def frame(k: int) -> bytes:
                 plant.send_bytes(wire.encode_odometry(plant, k * 2000, state), fw_addr)
@@ -528,13 +548,13 @@ def test_a_resent_frame_gets_the_answer_it_had_even_after_arming(tmp_path):
             for k in range(3):
                 frame(k)
             first = frame(3)
-            assert not wire.decode_actuators(plant, first)[2][2]  # disarmed
+            assert not wire.decode_actuators(plant, first)[2].armed
             with fw.client() as c:
                 assert c.arm() == 0 and c.start() == 0
             again = frame(3)  # the resend: the same answer, byte for byte
             assert again == first
             nxt = wire.decode_actuators(plant, frame(4))[2]
-            assert nxt[2] and nxt[3]  # the next new frame: armed and flying
+            assert nxt.armed and nxt.auto  # the next new frame: armed and flying
         finally:
             stop(fw.proc)
     finally:

@@ -49,9 +49,9 @@ from pymavlink import mavutil
 
 from fcu import params as P
 from fcu.frames import enu_to_geodetic
+from fcu.mavlink.mission_item import MissionItem
 from fcu.mavlink.params_file import MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32, read_entries
-from fcu.modules.gcs.mission_server import MissionItem
-from fcu.modules.gcs.param_server import f32, int32_to_wire, wire_to_int32
+from fcu.mavlink.text import f32, int32_to_wire, wire_to_int32
 from groundstation.client.mission import download_mission
 from groundstation.client.vehicle import VehicleClient
 

@@ -17,7 +17,7 @@ from pymavlink.dialects.v20 import common as M
 
 from fcu import params as ptable
 from fcu.frames import geodetic_to_enu
-from fcu.modules.gcs.mission_server import MissionItem
+from fcu.mavlink.mission_item import MissionItem
 from fcu.modules.navigator.mission import MissionPlan, build_plan
 from groundstation.analysis.simulate import run_closed_loop
 from groundstation.analysis.telemetry import COLUMNS, read_csv

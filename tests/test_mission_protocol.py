@@ -21,7 +21,8 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu.mavlink.link import UdpLink
-from fcu.modules.gcs.mission_server import MissionItem, MissionServer
+from fcu.mavlink.mission_item import MissionItem
+from fcu.modules.gcs.mission_server import MissionServer
 from groundstation.client.mission import clear_mission, download_mission, upload_mission
 from groundstation.client.vehicle import ClientError, VehicleClient
 

@@ -8,6 +8,7 @@ derivative in the library shows up as a mismatch, not as a self-consistent answe
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -20,7 +21,6 @@ from fcu.control.outer_loop import (
     SAT_FZ,
     SAT_THRUST,
     SAT_TILT,
-    Limits,
     attitude_planner,
     k_hat_rate,
     k_hat_rate_projected,
@@ -29,13 +29,15 @@ from fcu.control.outer_loop import (
     path_step,
     w_s_rate,
 )
+from fcu.modules.controller import config_from_params
 from fcu.reference.path import Axis, Path, Term, path_eval
 from fcu.reference.profiles import SpeedProfile, speed_eval
 
 SETTINGS = settings(max_examples=100, deadline=None, derandomize=True)
 G = 9.8
 E3 = np.array([0.0, 0.0, 1.0])
-WIDE = Limits(thrust_max=1e9)  # thrust limits out of the way
+LIM = config_from_params({}).limits  # the parameter table's guards
+WIDE = replace(LIM, thrust_max=1e9)  # thrust limits out of the way
 
 PAPER_PATH = Path(
     x=Axis(0.0, (Term("cos", 1.0, 0.1),)),
@@ -90,7 +92,7 @@ def test_planner_inverts_3_2(fz, tilt, az, psi, k_hat):
 
 
 def test_planner_hover():
-    u, phi_d, theta_d, flags = attitude_planner((0.0, 0.0, 0.0), 0.7, 0.5, G, Limits())
+    u, phi_d, theta_d, flags = attitude_planner((0.0, 0.0, 0.0), 0.7, 0.5, G, LIM)
     assert (u, phi_d, theta_d, flags) == (pytest.approx(2.0 * G), 0.0, 0.0, 0)
 
 
@@ -314,7 +316,7 @@ def _thrust_dir(phi_d, theta_d, psi):
 
 
 def test_fz_min_guard():
-    lim = Limits()
+    lim = LIM
     for mu_d in [(1.0, 2.0, -15.0), (0.0, 0.0, -20.0), (0.1, -0.1, -G)]:
         u, phi_d, theta_d, flags = attitude_planner(mu_d, 0.4, 0.5, G, lim)
         assert flags & SAT_FZ
@@ -332,7 +334,7 @@ def test_fz_min_guard():
 @given(az=angle, psi=angle, tilt_max=st.floats(math.radians(5.0), math.radians(85.0)),
        excess=st.floats(1.05, 50.0), fz=st.floats(1.0, 20.0))
 def test_tilt_guard(az, psi, tilt_max, excess, fz):
-    lim = Limits(tilt_max=tilt_max, thrust_max=1e9)
+    lim = replace(LIM, tilt_max=tilt_max, thrust_max=1e9)
     fh = fz * math.tan(tilt_max) * excess
     mu_d = (fh * math.cos(az), fh * math.sin(az), fz - G)
     k_hat = 0.7
@@ -348,13 +350,13 @@ def test_tilt_guard(az, psi, tilt_max, excess, fz):
 
 
 def test_thrust_guards():
-    u, phi_d, theta_d, flags = attitude_planner((0.0, 0.0, 100.0), 0.0, 1.0, G, Limits())
+    u, phi_d, theta_d, flags = attitude_planner((0.0, 0.0, 100.0), 0.0, 1.0, G, LIM)
     assert flags == SAT_THRUST and u == 60.0 and phi_d == 0.0 and theta_d == 0.0
-    lim = Limits(thrust_min=5.0)
+    lim = replace(LIM, thrust_min=5.0)
     u, _, _, flags = attitude_planner((0.0, 0.0, -9.0), 0.0, 1.0, G, lim)
     assert flags == SAT_THRUST and u == 5.0
     # clipping keeps the direction
-    u, phi_d, theta_d, flags = attitude_planner((3.0, -2.0, 80.0), 1.1, 1.0, G, Limits())
+    u, phi_d, theta_d, flags = attitude_planner((3.0, -2.0, 80.0), 1.1, 1.0, G, LIM)
     assert flags == SAT_THRUST and u == 60.0
     d = _thrust_dir(phi_d, theta_d, 1.1)
     np.testing.assert_allclose(d, np.array([3.0, -2.0, 80.0 + G]) / math.hypot(3, 2, 80 + G),
@@ -365,7 +367,6 @@ def test_thrust_guards():
 # k_hat law (3.11) with projection
 # --------------------------------------------------------------------------------------------
 
-LIM = Limits()
 
 
 @SETTINGS

@@ -26,13 +26,9 @@ from fcu.mavlink.params_file import (
     read_params,
     write_params,
 )
-from fcu.modules.gcs.param_server import (
-    ParamServer,
-    f32,
-    int32_to_wire,
-    statustext_messages,
-    wire_to_int32,
-)
+from fcu.mavlink.text import f32, int32_to_wire, statustext_messages, wire_to_int32
+from fcu.modules.gcs.param_server import ParamServer
+from fcu.modules.navigator.param_path import table_problem
 
 INT32, REAL32 = MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32
 COUNT = len(P.PARAMS)
@@ -112,7 +108,7 @@ class Recorder:
 def server(tmp_path: Path | None = None, **kw) -> tuple[ParamServer, Recorder]:
     rec = Recorder()
     store = tmp_path / "params.params" if tmp_path is not None else None
-    return ParamServer(store, 1, 1, rec, **kw), rec
+    return ParamServer(store, 1, 1, rec, check=table_problem, **kw), rec
 
 
 def through_wire(msg):
@@ -134,7 +130,7 @@ class Firmware:
         self.link = UdpLink(("127.0.0.1", 0), sysid=1, compid=1)
         self.changes: list[dict[str, float]] = []
         self.server = ParamServer(store, 1, 1, self.link.send, on_change=self.changes.append,
-                                  **kw)
+                                  check=table_problem, **kw)
         self.stop = threading.Event()
         self.errors: list[BaseException] = []
         self.thread = threading.Thread(target=self._pump, daemon=True)

@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from sim_bridge.plant import PlantParams, derivatives, make_state, rk4_step
+from sim_bridge.plant import PlantParams, VehicleState, derivatives, make_state, rk4_step
 
 SETTINGS = settings(max_examples=100, deadline=None, derandomize=True)
 
@@ -72,7 +72,7 @@ def test_make_state_layout():
 
 @pytest.mark.parametrize("dt,substeps", [(0.01, 1), (0.1, 1), (0.5, 3)])
 def test_free_fall_exact(dt, substeps):
-    P = PlantParams()
+    P = PlantParams.default()
     z0, vz0 = 10.0, 1.5
     s = make_state(r=(1.0, -2.0, z0), v=(0.3, 0.0, vz0), eta=(0.2, -0.1, 0.5))
     n = 40
@@ -86,7 +86,7 @@ def test_free_fall_exact(dt, substeps):
 
 
 def test_hover_stays():
-    P = PlantParams()
+    P = PlantParams.default()
     s0 = make_state(r=(0.5, -1.0, 2.0), eta=(0.0, 0.0, 0.8))
     s = s0
     for _ in range(1000):
@@ -99,7 +99,7 @@ def test_hover_stays():
                                   ((0.003, 0.007, 0.011), (0.0, 2.5, 0.0))])
 def test_torque_free_body_keeps_omega(J, w0):
     """Spherical body: any omega; axisymmetric or principal axis: spin about that axis."""
-    P = PlantParams(J=J)
+    P = PlantParams(2.0, 9.8, J)
     s = make_state(eta=(0.1, 0.2, 0.3), omega=w0)
     for _ in range(200):
         s = rk4_step(s, P.m * P.g, (0.0, 0.0, 0.0), P, 0.005)
@@ -107,7 +107,7 @@ def test_torque_free_body_keeps_omega(J, w0):
 
 
 def test_torque_free_asymmetric_conserves_energy_and_momentum():
-    P = PlantParams(J=(0.003, 0.007, 0.011))
+    P = PlantParams(2.0, 9.8, (0.003, 0.007, 0.011))
     w0 = np.array([1.0, 0.3, -0.7])
     s = make_state(omega=tuple(w0))
     for _ in range(500):
@@ -125,7 +125,7 @@ def _reference(s0, u, tau, P, T):
 
 
 def test_rk4_fourth_order():
-    P = PlantParams(m=2.0, J=(0.004, 0.006, 0.008))
+    P = PlantParams(2.0, 9.8, (0.004, 0.006, 0.008))
     s0 = make_state(r=(0.0, 0.0, 1.0), v=(0.5, -0.3, 0.2), eta=(0.2, -0.15, 0.4),
                     omega=(1.5, -1.0, 0.8))
     u, tau, T = 21.0, (2e-3, -1e-3, 1.5e-3), 1.0
@@ -147,7 +147,7 @@ def test_rk4_fourth_order():
        u=st.floats(0.0, 40.0), tau=st.tuples(*(st.floats(-0.01, 0.01),) * 3),
        dt=st.floats(1e-4, 0.05), n=st.integers(2, 5))
 def test_substeps_equivalence(phi, theta, psi, w, u, tau, dt, n):
-    P = PlantParams()
+    P = PlantParams.default()
     s0 = make_state(r=(1.0, 2.0, 3.0), v=(0.1, -0.2, 0.3), eta=(phi, theta, psi), omega=w)
     a = rk4_step(s0, u, tau, P, dt, substeps=n)
     b = s0
@@ -173,4 +173,4 @@ def test_rk4_step_is_bit_identical_to_the_textbook_form(r, v, phi, theta, psi, w
                                                         dt):
     s = make_state(r, v, (phi, theta, psi), w)
     got = rk4_step(s, u, tau, P, dt)
-    assert type(got) is tuple and got == rk4_textbook(s, u, tau, P, dt)
+    assert type(got) is VehicleState and got == rk4_textbook(s, u, tau, P, dt)

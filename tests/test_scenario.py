@@ -8,6 +8,7 @@ import re
 import pytest
 
 from fcu import params as ptable
+from fcu.modules.navigator.param_path import path_from_params
 from sim_bridge.scenario import ScenarioError, builtin_names, load_scenario
 from tests.conftest import run_gcs
 
@@ -25,11 +26,11 @@ def test_paper_scenario_matches_section5():
         20.0, 20.0, 0.8, 0.0)
     assert (p["SPD_MODE"], p["SPD_AMP"], p["SPD_OMEGA"]) == (1, 0.2, 0.05)
     assert (p["YAW_AMP"], p["YAW_OMEGA"], p["YAW_BIAS"]) == (0.1, 0.1, 0.0)
-    cfg = ptable.controller_config(p)
+    path = path_from_params(p)
     from fcu.reference.path import path_eval
 
     for rho in (-7.0, 0.0, 3.3, 40.0):
-        rd, _, _ = path_eval(cfg.path, rho)
+        rd, _, _ = path_eval(path, rho)
         assert rd == pytest.approx((math.cos(0.1 * rho), 2 * math.sin(0.1 * rho),
                                     1 + 2 * math.atan(0.2 * rho)), abs=1e-15)
 

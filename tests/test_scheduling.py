@@ -13,11 +13,11 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fcu import params as ptable
 from fcu.mavlink.link import ALWAYS_DECODED, UdpLink
 from fcu.modules.core import FirmwareCore
+from fcu.modules.navigator import param_path
 from fcu.platform.scheduling import set_realtime_priority
-from groundstation.sitl import lockstep_cpu
+from groundstation.launcher import lockstep_cpu
 from tests.conftest import ROOT
 from tests.stack import env, free_ports, stop
 
@@ -120,8 +120,8 @@ def test_start_reuses_the_path_verdict_of_its_parameters(monkeypatch):
     """The dense path checks run at boot and again only when a parameter changed, so a start
     command does not stall the real-time loop with them."""
     calls = []
-    real = ptable.path_flyability
-    monkeypatch.setattr(ptable, "path_flyability", lambda v: calls.append(1) or real(v))
+    real = param_path.path_flyability
+    monkeypatch.setattr(param_path, "path_flyability", lambda v: calls.append(1) or real(v))
     core = FirmwareCore()
     assert len(calls) == 1  # at boot
     core.arm()

@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
+from fcu.contracts import ActuatorOutputs, Wrench
 from fcu.mavlink import plant_messages as wire
 from fcu.mavlink.link import UdpLink
 from fcu.mavlink.signing import setup
@@ -22,6 +23,11 @@ anyfloat = st.floats(allow_nan=True, allow_infinity=True, width=32)
 angle = st.floats(-3.2, 3.2, allow_nan=False)
 state = st.tuples(*[finite] * 6, angle, st.floats(-1.5, 1.5), angle, *[finite] * 3)
 usec = st.integers(0, 2**64 - 1)
+
+
+def outputs(t: int, u: float, tau: tuple[float, float, float], armed: bool, auto: bool,
+            lockstep: bool) -> ActuatorOutputs:
+    return ActuatorOutputs(t, Wrench(u, tau), armed, auto, lockstep)
 
 
 def pair() -> tuple[UdpLink, UdpLink]:
@@ -54,7 +60,8 @@ def test_odometry_bytes_and_values_equal_pymavlink(t, s, reset, seq):
         got = wire.decode_odometry(ref, data)
         (msg,) = ref.decode_datagram(data)
         assert got is not None and got[0] == msg.time_usec == t
-        assert got[1] == wire.measurement_from_odometry(msg)
+        assert got[1] == msg.reset_counter == reset & 0xFF
+        assert got[2] == wire.measurement_from_odometry(msg)
     finally:
         close(lean, ref)
 
@@ -74,8 +81,8 @@ def test_any_odometry_pymavlink_packs_decodes_alike(f, q, frame, child, reset, q
         data = ref.pack(msg)
         got = wire.decode_odometry(lean, data)
         (back,) = lean.decode_datagram(data)
-        assert got is not None and got[0] == 42
-        assert got[1] == wire.measurement_from_odometry(back)  # (None when unusable)
+        assert got is not None and got[0] == 42 and got[1] == back.reset_counter == reset
+        assert got[2] == wire.measurement_from_odometry(back)  # (None when unusable)
     finally:
         close(lean, ref)
 
@@ -86,8 +93,9 @@ def test_any_odometry_pymavlink_packs_decodes_alike(f, q, frame, child, reset, q
 def test_actuator_bytes_and_values_equal_pymavlink(t, u, tau, armed, auto, lockstep):
     lean, ref = pair()
     try:
-        data = wire.encode_actuators(lean, t, u, tau, armed, auto, lockstep)
-        assert data == ref.pack(wire.actuator_message(t, u, tau, armed, auto, lockstep))
+        out = outputs(t, u, tau, armed, auto, lockstep)
+        data = wire.encode_actuators(lean, out)
+        assert data == ref.pack(wire.actuator_message(out))
         got = wire.decode_actuators(ref, data)
         (msg,) = ref.decode_datagram(data)
         assert got == (msg.time_usec, msg.flags, wire.actuator_from_message(msg))
@@ -115,7 +123,7 @@ def test_lean_decoder_leaves_everything_else_to_the_full_parser():
     link, ref = pair()
     try:
         odo = wire.encode_odometry(ref, 5, (0.0,) * 12)
-        act = wire.encode_actuators(ref, 5, 1.0, (0.0, 0.0, 0.0), True, True, True)
+        act = wire.encode_actuators(ref, outputs(5, 1.0, (0.0, 0.0, 0.0), True, True, True))
         hb = ref.pack(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3))
         bad_crc = odo[:-1] + bytes([odo[-1] ^ 0xFF])
         for data in (act, hb, bad_crc, odo[:-3], odo + odo, b"", b"\xfd" * 40, odo[:1] + b"\x00"):
@@ -140,11 +148,11 @@ def test_trailing_zero_truncation_round_trips():
     link, ref = pair()
     try:
         zero = (0.0, -0.0, -0.0)  # FLU; +0.0 in FRD (a -0.0 has its sign bit set)
-        data = wire.encode_actuators(link, 0, 0.0, zero, False, False, False)
+        out = outputs(0, 0.0, zero, False, False, False)
+        data = wire.encode_actuators(link, out)
         assert len(data) == 12 + 1  # one payload byte kept, as pymavlink does
-        assert data == ref.pack(wire.actuator_message(0, 0.0, zero, False, False, False))
-        assert wire.decode_actuators(link, data) == (0, 0, (0.0, (0.0, -0.0, -0.0), False,
-                                                            False))
+        assert data == ref.pack(wire.actuator_message(out))
+        assert wire.decode_actuators(link, data) == (0, 0, out)
     finally:
         close(link, ref)
 
@@ -157,7 +165,7 @@ def test_signing_links_take_the_full_path():
     try:
         setup(a.mav, a._rx, key, 0)
         a.signing = True
-        data = wire.encode_actuators(a, 9, 2.0, (0.0, 0.0, 0.0), True, True, True)
+        data = wire.encode_actuators(a, outputs(9, 2.0, (0.0, 0.0, 0.0), True, True, True))
         assert data[2] & 0x01  # MAVLINK_IFLAG_SIGNED: 13 signature bytes follow the CRC
         assert wire.decode_actuators(b, data) is None
         (msg,) = b.decode_datagram(data)

@@ -1,8 +1,9 @@
-"""The paper's controller as pure functions: no I/O, no clocks, no globals.
+"""The paper's control law as pure functions: no I/O, no clocks, no globals.
 
-Layout: path.py (r_d and derivatives), profiles.py (v_s, psi_d), kinematics.py (R e3, H, H^-1),
-outer_loop.py (3.3, 3.5, 3.6, 3.10, 3.11, 4.11), filters.py (3.15), inner_loop.py (3.14, 3.17,
-3.20), controller.py (one fixed-rate step and the continuous-time right-hand side).
+Layout: kinematics.py (R e3, H, H^-1), outer_loop.py (3.3, 3.5, 3.6, 3.10, 3.11, 4.11),
+filters.py (3.15), inner_loop.py (3.14, 3.17, 3.20), controller.py (one fixed-rate step and the
+continuous-time right-hand side). What it flies (r_d, v_s, psi_d) is a fcu.contracts.Reference,
+built by the references of fcu.reference.
 """
 
 from fcu.control.controller import (
@@ -18,11 +19,8 @@ from fcu.control.controller import (
     step,
 )
 from fcu.control.outer_loop import Limits
-from fcu.reference.path import Axis, Path, Term
-from fcu.reference.profiles import SpeedProfile, YawReference
 
 __all__ = [
-    "Axis", "ControllerConfig", "ControllerState", "Evaluation", "Gains", "Limits",
-    "Measurement", "Path", "SpeedProfile", "Term", "YawReference", "advance", "evaluate",
-    "initial_state", "state_derivatives", "step",
+    "ControllerConfig", "ControllerState", "Evaluation", "Gains", "Limits", "Measurement",
+    "advance", "evaluate", "initial_state", "state_derivatives", "step",
 ]

@@ -1,14 +1,14 @@
 """The cascaded controller as one fixed-rate step, plus its continuous-time right-hand side.
 
-``evaluate`` computes, from the measured state and the controller state at time t, everything
-the paper's laws define at that instant: thrust u and torque tau (held by the firmware until
-the next step), the logged signals, and the inputs that drive the controller's own states.
-``step`` then advances every controller state (k_hat, rho, w_s and the four filter vectors) by
-dt; ``state_derivatives`` gives the same dynamics in continuous time for the reference
-integration (groundstation.analysis.reference), so the discrete and continuous loops share one
-implementation of every law.
+``evaluate`` computes, from the reference (fcu.contracts.Reference), the measured state and the
+controller state at time t, everything the paper's laws define at that instant: thrust u and
+torque tau (held by the firmware until the next step), the logged signals, and the inputs that
+drive the controller's own states. ``advance`` then moves every controller state (k_hat, rho,
+w_s and the four filter vectors) on by dt; ``state_derivatives`` gives the same dynamics in
+continuous time for the reference integration (groundstation.analysis.reference), so the
+discrete and continuous loops share one implementation of every law.
 
-Discretization (``step``): each controller state equation is linear in its own state once the
+Discretization (``advance``): each controller state equation is linear in its own state once the
 sampled signals are held over the step (zero-order hold), so it is advanced exactly:
   - filters (3.15): exact solution of the double lag (fcu.control.filters.filter_step);
   - k_hat (3.11): exponential approach to the held drive v~' u R e3, then projection;
@@ -16,15 +16,16 @@ sampled signals are held over the step (zero-order hold), so it is advanced exac
 This is unconditionally stable for any kappa dt (the filters are the stiffest part), costs one
 exp per equation, and is exact when the inputs really are constant. The closed loop is first
 order in dt against the continuous reference anyway, because u and tau are held between samples;
-tests/test_convergence.py measures that order.
+tests/integration/test_convergence.py measures that order.
 
 Frames: world ENU, body FLU, SI units, radians.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
+from fcu.contracts import ZERO3, Measurement, Reference, Vec3, Wrench
 from fcu.control.filters import filter_derivatives, filter_output_rate, filter_step
 from fcu.control.inner_loop import attitude_error, torque, virtual_rate
 from fcu.control.kinematics import thrust_axis
@@ -39,49 +40,38 @@ from fcu.control.outer_loop import (
     path_step,
     w_s_rate,
 )
-from fcu.reference.path import Path, Vec3
-from fcu.reference.profiles import Descent, SpeedProfile, SpeedScale, YawReference, yaw_eval
 
-ZERO3: Vec3 = (0.0, 0.0, 0.0)
+__all__ = ["ControllerConfig", "ControllerState", "Evaluation", "Gains", "Measurement",
+           "advance", "evaluate", "initial_state", "state_derivatives", "step"]
 
 
 @dataclass(frozen=True, slots=True)
 class Gains:
-    """Design constants of Sections 3-4 (paper Section 5 values as defaults)."""
+    """Design constants of Sections 3-4 (from the parameter table: MAN_C1 ... MAN_KAPPA3)."""
 
-    c1: float = 0.25
-    c2: float = 0.8
-    c3: float = 0.6
-    c4: float = 0.4
-    d1: float = 5.0
-    lam: float = 0.5
-    gamma: float = 0.4
-    p: float = 0.05
-    kappa2: float = 20.0
-    kappa3: float = 20.0
+    c1: float
+    c2: float
+    c3: float
+    c4: float
+    d1: float
+    lam: float
+    gamma: float
+    p: float
+    kappa2: float
+    kappa3: float
 
 
 @dataclass(frozen=True, slots=True)
 class ControllerConfig:
-    """Everything the controller needs: gains, guards, the task and its model of the vehicle.
+    """The controller's constants: gains, guards, and its model of the vehicle (J [kg m^2]
+    diagonal, g [m/s^2]); the mass is not in it, it is estimated as 1/k_hat. Built from the
+    parameter table by fcu.modules.controller.config_from_params. What to fly is not in it
+    either: that is the Reference each call is given."""
 
-    ``path`` is any object with ``eval(rho) -> (r_d, r_d^rho, r_d^rho rho)`` (the parametric
-    family fcu.reference.path.Path, or a waypoint spline); ``speed`` any object with
-    ``eval(rho, r_d^rho, r_d^rho rho, t) -> (v_s, v_s^rho, v_s^t)``.
-
-    J [kg m^2] (diagonal) and g [m/s^2] are the controller's model; the mass is not: it is
-    estimated as 1/k_hat.
-    """
-
-    path: Path  # or SplinePath
-    speed: SpeedProfile  # or MissionSpeed
-    yaw: YawReference
-    gains: Gains = field(default_factory=Gains)
-    limits: Limits = field(default_factory=Limits)
-    J: Vec3 = (0.005, 0.005, 0.005)
-    g: float = 9.8
-    scale: SpeedScale | None = None  # pause/continue and start ramps; None = always 1
-    descent: Descent | None = None  # a landing lowers r_d by dz(t); None = no landing
+    gains: Gains
+    limits: Limits
+    J: Vec3
+    g: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,16 +85,6 @@ class ControllerState:
     zeta22: Vec3 = ZERO3
     zeta31: Vec3 = ZERO3
     zeta32: Vec3 = ZERO3
-
-
-@dataclass(frozen=True, slots=True)
-class Measurement:
-    """Full-state feedback: r [m], v [m/s] in ENU; eta [rad] ZYX Euler; omega [rad/s] FLU."""
-
-    r: Vec3
-    v: Vec3
-    eta: Vec3
-    omega: Vec3
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,25 +107,23 @@ class Evaluation:
     eta_err: Vec3  # eta - alpha_2d (3.14)
     sat: int  # saturation flags (fcu.control.outer_loop.SAT_*)
 
+    @property
+    def wrench(self) -> Wrench:
+        """The output (u, tau) as the contract the plant link takes."""
+        return Wrench(self.u, self.tau)
+
 
 def initial_state(k_hat0: float, rho0: float = 0.0) -> ControllerState:
     """The paper's initial controller state: given k_hat and rho, w_s = 0 and all zeta = 0."""
     return ControllerState(k_hat=k_hat0, rho=rho0)
 
 
-def evaluate(cfg: ControllerConfig, st: ControllerState, m: Measurement, t: float) -> Evaluation:
-    """Evaluate every law at time t [s] (the maneuver started at t = 0)."""
+def evaluate(cfg: ControllerConfig, ref: Reference, st: ControllerState, m: Measurement,
+             t: float) -> Evaluation:
+    """Evaluate every law at time t [s] (the maneuver started at t = 0) for the reference."""
     G = cfg.gains
     lim = cfg.limits
-    rd, rd1, rd2 = cfg.path.eval(st.rho)
-    if cfg.descent is not None:  # landing: the held path point, lowered; the descent rate is
-        dz, _ = cfg.descent.eval(t)  # not fed forward (the vehicle trails the reference a little)
-        rd = (rd[0], rd[1], rd[2] - dz)
-    vs, vs_rho, vs_t = cfg.speed.eval(st.rho, rd1, rd2, t)
-    if cfg.scale is not None:
-        k, kdot = cfg.scale.eval(t)
-        vs, vs_rho, vs_t = k * vs, k * vs_rho, k * vs_t + kdot * vs
-    psi_d, _, _ = yaw_eval(cfg.yaw, t)
+    rd, rd1, rd2, vs, vs_rho, vs_t, psi_d = ref.eval(st.rho, t)
     ot = outer_terms(m.r, m.v, rd, rd1, rd2, vs, vs_rho, vs_t, G.c1, G.c2)
     phi, theta, psi = m.eta
     u, phi_d, theta_d, sat = attitude_planner(ot.mu_d, psi, st.k_hat, cfg.g, lim)
@@ -186,10 +164,10 @@ def advance(cfg: ControllerConfig, st: ControllerState, ev: Evaluation,
     return ControllerState(k_hat, rho, w_s, z21, z22, z31, z32)
 
 
-def step(cfg: ControllerConfig, st: ControllerState, m: Measurement, t: float,
+def step(cfg: ControllerConfig, ref: Reference, st: ControllerState, m: Measurement, t: float,
          dt: float) -> tuple[ControllerState, Evaluation]:
     """One fixed-rate firmware step: evaluate at t, then advance the states to t + dt."""
-    ev = evaluate(cfg, st, m, t)
+    ev = evaluate(cfg, ref, st, m, t)
     return advance(cfg, st, ev, dt), ev
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 
-from fcu.reference.path import Vec3
+from fcu.contracts import Vec3
 
 
 def filter_output_rate(kappa: float, zeta1: Vec3, zeta2: Vec3) -> Vec3:

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import math
 
+from fcu.contracts import Vec3
 from fcu.control.kinematics import H, H_inv, matTvec, matvec
-from fcu.reference.path import Vec3
 
 _TWO_PI = 2.0 * math.pi
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fcu.reference.path import Vec3
+from fcu.contracts import Vec3
 
 # Saturation flags (bit mask), reported by the controller so a firmware can count them.
 SAT_FZ = 1  # mu_dz + g raised to fz_min: desired thrust would not point up
@@ -24,7 +24,8 @@ SAT_ASIN = 32  # arcsin argument of (3.3) clipped to [-1, 1]
 
 @dataclass(frozen=True, slots=True)
 class Limits:
-    """The guards a real firmware needs; the paper's Section 5 run touches none of them.
+    """The guards a real firmware needs; the paper's Section 5 run touches none of them. The
+    values come from the parameter table (LIM_*, fcu.params), the only place defaults live.
 
     k_hat_min, k_hat_max [1/kg]: interval k_hat is kept in (u divides by k_hat).
     thrust_min, thrust_max [N]: bounds of the collective thrust u.
@@ -33,13 +34,13 @@ class Limits:
     fz_min [m/s^2]: smallest mu_dz + g, so that theta_d in (3.3) exists (thrust points up).
     """
 
-    k_hat_min: float = 0.02
-    k_hat_max: float = 20.0
-    thrust_min: float = 0.0
-    thrust_max: float = 60.0
-    tilt_max: float = math.radians(60.0)
-    theta_max: float = math.radians(80.0)
-    fz_min: float = 0.5
+    k_hat_min: float
+    k_hat_max: float
+    thrust_min: float
+    thrust_max: float
+    tilt_max: float
+    theta_max: float
+    fz_min: float
 
 
 @dataclass(frozen=True, slots=True)

@@ -20,9 +20,10 @@ Firmware -> plant: HIL_ACTUATOR_CONTROLS (id 93), one per received state in lock
     flags            bit 0 HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP (1) in lockstep mode
 
 Unlike PX4's normalized actuator values, controls carry physical units: the paper's plant (2.1)
-takes force and torque, not motor commands. The bridge integrates the plant only while the
-firmware reports armed and auto; otherwise the vehicle is held where it is (a test stand),
-so t = 0 of a maneuver starts from the scenario's initial state.
+takes force and torque, not motor commands. The bridge integrates the plant while the firmware
+reports armed (the ground plane holds a vehicle without enough thrust); a scenario with a test
+stand (``[initial] stand = true``) is held at its initial state until the firmware also reports
+auto, so t = 0 of a maneuver starts from the scenario's initial state.
 
 Every frame conversion goes through fcu.frames; inside, everything is ENU/FLU.
 
@@ -44,7 +45,7 @@ import struct
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu import frames
-from fcu.control import Measurement
+from fcu.contracts import ActuatorOutputs, Measurement, VehicleState, Wrench
 from fcu.mavlink.link import UdpLink
 
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # 128
@@ -73,12 +74,15 @@ _ODO_FRAME_AT = _ODO_HEAD.size + 42 * 4  # frame_id, then child_frame_id
 _LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
 _NAIVE = mavlink.MAV_ESTIMATOR_TYPE_NAIVE
 
-Command = tuple[float, tuple[float, float, float], bool, bool]  # u [N], tau FLU, armed, auto
+_RESET_AT = _ODO_FRAME_AT + 2  # reset_counter, after frame_id and child_frame_id
+
+#: A decoded actuator frame: (time_usec, flags, the outputs or None when unusable)
+Reply = tuple[int, int, ActuatorOutputs | None]
 
 
-def odometry_from_state(time_usec: int, s: tuple[float, ...], reset_counter: int = 0
+def odometry_from_state(time_usec: int, s: VehicleState, reset_counter: int = 0
                         ) -> mavlink.MAVLink_odometry_message:
-    """Encode a plant state (ENU/FLU 12-tuple, see sim_bridge.plant) as ODOMETRY (NED/FRD)."""
+    """Encode a plant state (ENU/FLU, fcu.contracts.VehicleState) as ODOMETRY (NED/FRD)."""
     x, y, z = frames.enu_to_ned(s[0:3])
     vx, vy, vz = frames.enu_to_ned(s[3:6])
     q = frames.quat_enu_flu_to_ned_frd(frames.quat_from_euler(s[6], s[7], s[8]))
@@ -117,7 +121,7 @@ def _measurement(frame_id: int, child_frame_id: int, x: float, y: float, z: floa
 
 
 # -- the lean codec (the lockstep hot path) --------------------------------------------------
-def encode_odometry(link: UdpLink, time_usec: int, s: tuple[float, ...],
+def encode_odometry(link: UdpLink, time_usec: int, s: VehicleState,
                     reset_counter: int = 0) -> bytes:
     """The frame ``link.pack(odometry_from_state(time_usec, s, reset_counter))`` gives, without
     building the message (state: ENU/FLU 12-tuple; on the wire NED/FRD)."""
@@ -146,60 +150,65 @@ def _odometry_tail(reset_counter: int) -> bytes:
     return tail
 
 
-def decode_odometry(link: UdpLink, data: bytes) -> tuple[int, Measurement | None] | None:
-    """(time_usec [us], measurement or None if unusable) when ``data`` is one plain ODOMETRY
-    frame; None when it is anything else (hand it to ``link.decode_datagram``). The same
-    values as ``measurement_from_odometry`` of pymavlink's decode."""
+def decode_odometry(link: UdpLink, data: bytes
+                    ) -> tuple[int, int, Measurement | None] | None:
+    """(time_usec [us], reset_counter, measurement or None if unusable) when ``data`` is one
+    plain ODOMETRY frame; None when it is anything else (hand it to ``link.decode_datagram``).
+    The same values as ``measurement_from_odometry`` of pymavlink's decode."""
     payload = link.lean_payload(data, ODOMETRY_ID, _ODO_CRC, _ODO_SIZE)
     if payload is None:
         return None
     f = _ODO_HEAD.unpack_from(payload)
-    return f[0], _measurement(payload[_ODO_FRAME_AT], payload[_ODO_FRAME_AT + 1], f[1], f[2],
-                              f[3], f[4:8], f[8], f[9], f[10], f[11], f[12], f[13])
+    return f[0], payload[_RESET_AT], _measurement(
+        payload[_ODO_FRAME_AT], payload[_ODO_FRAME_AT + 1], f[1], f[2], f[3], f[4:8], f[8],
+        f[9], f[10], f[11], f[12], f[13])
 
 
-def actuator_message(time_usec: int, u: float, tau: tuple[float, float, float], armed: bool,
-                     auto: bool, lockstep: bool) -> mavlink.MAVLink_hil_actuator_controls_message:
-    """Encode thrust u [N] and FLU torque tau [N m] as HIL_ACTUATOR_CONTROLS (FRD)."""
-    t1, t2, t3 = frames.flu_to_frd(tau)
-    controls = [u, t1, t2, t3] + [0.0] * 12
-    mode = (ARMED if armed else 0) | (AUTO if auto else 0)
-    return mavlink.MAVLink_hil_actuator_controls_message(time_usec, controls, mode,
-                                                         LOCKSTEP if lockstep else 0)
+def actuator_message(out: ActuatorOutputs) -> mavlink.MAVLink_hil_actuator_controls_message:
+    """Encode the outputs (thrust u [N], FLU torque tau [N m], flags) as HIL_ACTUATOR_CONTROLS
+    (FRD)."""
+    w = out.wrench
+    t1, t2, t3 = frames.flu_to_frd(w.tau)
+    controls = [w.u, t1, t2, t3] + [0.0] * 12
+    mode = (ARMED if out.armed else 0) | (AUTO if out.auto else 0)
+    return mavlink.MAVLink_hil_actuator_controls_message(out.time_usec, controls, mode,
+                                                         LOCKSTEP if out.lockstep else 0)
 
 
-def actuator_from_message(m: mavlink.MAVLink_hil_actuator_controls_message) -> Command | None:
-    """Decode HIL_ACTUATOR_CONTROLS into (u [N], tau FLU [N m], armed, auto); None if unusable."""
+def actuator_from_message(m: mavlink.MAVLink_hil_actuator_controls_message
+                          ) -> ActuatorOutputs | None:
+    """Decode HIL_ACTUATOR_CONTROLS into ActuatorOutputs; None if unusable (non-finite)."""
     c = m.controls
-    return _command(c[0], c[1], c[2], c[3], m.mode)
+    return _outputs(m.time_usec, m.flags, c[0], c[1], c[2], c[3], m.mode)
 
 
-def _command(u: float, t1: float, t2: float, t3: float, mode: int) -> Command | None:
+def _outputs(time_usec: int, flags: int, u: float, t1: float, t2: float, t3: float,
+             mode: int) -> ActuatorOutputs | None:
     isfinite = math.isfinite
     if not (isfinite(u) and isfinite(t1) and isfinite(t2) and isfinite(t3)):
         return None
-    return max(0.0, u), frames.frd_to_flu((t1, t2, t3)), bool(mode & ARMED), bool(mode & AUTO)
+    return ActuatorOutputs(time_usec, Wrench(max(0.0, u), frames.frd_to_flu((t1, t2, t3))),
+                           bool(mode & ARMED), bool(mode & AUTO), bool(flags & LOCKSTEP))
 
 
-def encode_actuators(link: UdpLink, time_usec: int, u: float, tau: tuple[float, float, float],
-                     armed: bool, auto: bool, lockstep: bool) -> bytes:
-    """The frame ``link.pack(actuator_message(...))`` gives, without building the message."""
+def encode_actuators(link: UdpLink, out: ActuatorOutputs) -> bytes:
+    """The frame ``link.pack(actuator_message(out))`` gives, without building the message."""
     if link.signing:
-        return link.pack(actuator_message(time_usec, u, tau, armed, auto, lockstep))
-    t1, t2, t3 = frames.flu_to_frd(tau)
-    mode = (ARMED if armed else 0) | (AUTO if auto else 0)
-    payload = _ACT_PACK.pack(time_usec, LOCKSTEP if lockstep else 0, u, t1, t2, t3, *_ZERO12,
-                             mode)
+        return link.pack(actuator_message(out))
+    w = out.wrench
+    t1, t2, t3 = frames.flu_to_frd(w.tau)
+    mode = (ARMED if out.armed else 0) | (AUTO if out.auto else 0)
+    payload = _ACT_PACK.pack(out.time_usec, LOCKSTEP if out.lockstep else 0, w.u, t1, t2, t3,
+                             *_ZERO12, mode)
     return link.pack_payload(ACTUATORS_ID, _ACT_CRC, payload)
 
 
-def decode_actuators(link: UdpLink, data: bytes
-                     ) -> tuple[int, int, Command | None] | None:
-    """(time_usec [us], flags, command or None if unusable) when ``data`` is one plain
+def decode_actuators(link: UdpLink, data: bytes) -> Reply | None:
+    """(time_usec [us], flags, outputs or None if unusable) when ``data`` is one plain
     HIL_ACTUATOR_CONTROLS frame; None when it is anything else (hand it to
     ``link.decode_datagram``). The same values as ``actuator_from_message``."""
     payload = link.lean_payload(data, ACTUATORS_ID, _ACT_CRC, _ACT_SIZE)
     if payload is None:
         return None
     f = _ACT_PACK.unpack(payload)
-    return f[0], f[1], _command(f[2], f[3], f[4], f[5], f[18])
+    return f[0], f[1], _outputs(f[0], f[1], f[2], f[3], f[4], f[5], f[18])

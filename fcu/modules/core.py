@@ -1,330 +1,318 @@
-"""The firmware's core: arming, the maneuver, one control step per plant frame. No I/O.
+"""The firmware's core: commander, navigator and controller driven frame by frame. No I/O.
 
-``FirmwareCore.on_state(time_usec, measurement)`` is what the firmware runs for every state the
-plant sends (lockstep) or every tick (real-time): it detects duplicate frames, a reset (time
-going backwards) and missed frames, as ArduPilot's JSON backend does; advances the controller
-from the previous frame to this one with the previous step's held signals; evaluates the laws
-at this frame; logs one telemetry row; and returns the actuator command. ``gcs simulate`` and the
-``fcu`` process both run this class, so the two share every line of the step.
+``FirmwareCore.step(time_usec, measurement)`` is what the firmware runs for every new state of
+the plant (lockstep) or every tick (real time): it advances the controller from the previous
+step to this one with the previous step's held signals, evaluates the laws at this instant for
+the navigator's reference, logs one telemetry row, and returns the wrench to hold until the
+next step. Which frames are new (not duplicates, late or a restarted plant) is the plant link's
+business (fcu.modules.plant_link.FrameClock), before the core sees them. ``gcs simulate`` and
+the ``fcu`` process both run this class, so the two share every line of the step.
 
-Link faults (docs/faults.md): a frame older than the last by at most LATE_WINDOW_US is a late
-(reordered) datagram, counted and answered like a duplicate, not a reset. A lost plant link in
-real time puts the core in failsafe (``failsafe_hold``): the controller's states and the
-maneuver clock are frozen (no step on a stale state, so nothing winds up) and the output is the
-hover thrust of the estimated mass, MAN_G / k_hat along body z, with zero torque; when states
-arrive again the first step re-anchors the maneuver clock, so the maneuver continues where it
-was, as if the blackout had not happened (``failsafe_clear``).
+Link faults (docs/faults.md): a lost plant link in real time puts the core in failsafe
+(``failsafe_hold``): the controller's states and the maneuver clock are frozen (no step on a
+stale state, so nothing winds up) and the output is the hover thrust of the estimated mass,
+MAN_G / k_hat along body z, with zero torque; when states arrive again the first step
+re-anchors the maneuver clock, so the maneuver continues where it was, as if the blackout had
+not happened (``failsafe_clear``). A plant that restarted (``plant_reset``) stops the maneuver.
 
-Time: time_usec is the plant's clock [us]; t = (time_usec - t0) / 1e6 where t0 is the frame at
+Time: time_usec is the frame clock [us]; t = (time_usec - t0) / 1e6 where t0 is the step at
 which the maneuver started (t = 0 in every output).
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable, Mapping
 
 from fcu import params as ptable
-from fcu.control import (
-    ControllerConfig,
-    ControllerState,
-    Evaluation,
-    Measurement,
-    advance,
-    evaluate,
-    initial_state,
-)
-from fcu.control.outer_loop import SAT_ASIN, SAT_FZ, SAT_KHAT, SAT_THETA, SAT_THRUST, SAT_TILT
-from fcu.reference.profiles import Descent, SpeedScale
+from fcu.contracts import ZERO_WRENCH, Measurement, Severity, VehicleStatus, Wrench
+from fcu.control import ControllerConfig, ControllerState, Evaluation
+from fcu.modules.commander import Commander
+from fcu.modules.controller import Controller
+from fcu.modules.navigator import Navigator
+from fcu.modules.navigator.mission import MissionPlan
 
-ZERO_TAU = (0.0, 0.0, 0.0)
-LATE_WINDOW_US = 100_000  # a frame at most this much older than the last is late, not a reset
-SAT_NAMES = {SAT_FZ: "fz", SAT_TILT: "tilt", SAT_THRUST: "thrust", SAT_KHAT: "k_hat",
-             SAT_THETA: "theta", SAT_ASIN: "asin"}
-
-
-@dataclass
-class FrameCounters:
-    """What the frame clock saw: steps run, duplicates, resets, missed frames."""
-
-    frames: int = 0
-    steps: int = 0
-    duplicates: int = 0
-    resets: int = 0
-    missed: int = 0
-    nonfinite: int = 0
-    late: int = 0  # frames older than the last (reordered datagrams): answered, no step
-    failsafes: int = 0  # plant-link failsafes entered
-    saturations: dict[str, int] = field(default_factory=lambda: {n: 0 for n in SAT_NAMES.values()})
-
-
-LAND_TOUCH_M = 0.02  # a landing has touched down within this of LND_ALT [m]
+Row = tuple[float, ...]
+Notify = Callable[..., None]  # notify(text, severity=Severity.WARNING)
+GCS_LOSS_ACTIONS = ("continue", "hold", "land")
+#: Parameters the flying maneuver is built from: they cannot change while it runs.
+LOCKED_IN_FLIGHT = ("PTH_", "SPD_", "MIS_", "MAN_RHO0", "MAN_KHAT0")
 
 
 class FirmwareCore:
-    """Arm/start state machine and the control step, driven by plant frames."""
+    """The vehicle's modules, stepped by plant frames."""
 
-    def __init__(self, values: dict[str, float] | None = None, rate_hz: float = 500.0,
-                 log_row: Callable[[tuple[float, ...]], None] | None = None,
-                 notify: Callable[[str], None] | None = None) -> None:
+    def __init__(self, values: Mapping[str, float] | None = None, rate_hz: float = 500.0,
+                 log_row: Callable[[Row], None] | None = None,
+                 notify: Notify | None = None) -> None:
         self.values = ptable.defaults()
         if values:
             self.values.update(values)
-        self.scale: SpeedScale | None = None  # pause/continue ramps of v_s
-        self.paused = False
-        self.mission = None  # a MissionPlan, flown instead of the PTH_ path if set
-        self.flying_mission = None  # the plan of the running maneuver
-        self.descent: Descent | None = None  # a landing in progress
-        self.landed_at: float | None = None  # maneuver time [s] of the last touchdown
-        self.next_wp = 0  # index of the next waypoint not yet reached
-        self.reached: list[int] = []  # mission seqs reached since the caller last looked
-        self.cfg: ControllerConfig = self._build_config()
+        self.commander = Commander()
+        self.navigator = Navigator(self.values)
+        self.controller = Controller(self.values)
         self.expected_dt_us = int(round(1e6 / rate_hz))
         self.log_row = log_row
-        self.notify = notify or (lambda text: None)
-        self.armed = False
-        self.running = False
-        self._start_pending = False
+        self.notify: Notify = notify or (lambda text, severity=Severity.WARNING: None)
         self.t0_usec: int | None = None
-        self.last_usec: int | None = None
-        self.st: ControllerState = initial_state(self.values["MAN_KHAT0"], self.values["MAN_RHO0"])
-        self.ev: Evaluation | None = None
+        self.last_usec: int | None = None  # time of the last step [us]
         self.meas: Measurement | None = None
-        self.reply: tuple[float, tuple[float, float, float]] = (0.0, ZERO_TAU)
-        self.c = FrameCounters()
+        self.reply: Wrench = ZERO_WRENCH
+        self.failsafes = 0  # plant-link failsafes entered
         self.frozen = False  # plant-link failsafe: controller and maneuver clock frozen
-        self._resync = False  # the next frame re-anchors the maneuver clock after a failsafe
-        self._verdict: tuple[tuple, str | None] | None = None  # (parameter values, problem)
-        self.path_verdict()  # checked now, at boot, not in the first start command's tick
-
-    # -- parameters and commands ----------------------------------------------------------
-    def _build_config(self) -> ControllerConfig:
-        cfg = ptable.controller_config(self.values)
-        plan = self.flying_mission
-        if plan is not None:
-            cfg = replace(cfg, path=plan.path, speed=plan.speed)
-        if self.descent is not None:
-            cfg = replace(cfg, descent=self.descent)
-        return replace(cfg, scale=self.scale) if self.scale is not None else cfg
-
-    def path_verdict(self) -> str | None:
-        """Why the PTH_ path cannot be flown (fcu.params.path_problem, then path_flyability),
-        or None. Cached per parameter set: the dense sampling costs milliseconds, which a
-        start command in the real-time loop must not pay again for parameters it has seen."""
-        key = tuple(sorted(self.values.items()))
-        if self._verdict is None or self._verdict[0] != key:
-            problem = ptable.path_problem(self.values) or ptable.path_flyability(self.values)
-            self._verdict = (key, problem)
-        return self._verdict[1]
-
-    def set_mission(self, plan) -> None:
-        """Fly ``plan`` (a fcu.modules.navigator.mission.MissionPlan, or None for the PTH_ path)
-        from the next
-        start on; a running maneuver keeps its path."""
-        self.mission = plan
-
-    def set_params(self, values: dict[str, float]) -> None:
-        """Take a new full parameter set (already validated); applies from the next step."""
-        self.values = dict(values)
-        self.cfg = self._build_config()
-
-    def _ramp_to(self, k_to: float) -> None:
-        t = self.t
-        k_now = self.scale.eval(t)[0] if self.scale is not None else 1.0
-        self.scale = SpeedScale(t, k_now, k_to, self.values["SPD_RAMP_T"])
-        self.cfg = self._build_config()
-
-    def pause(self) -> str | None:
-        """Bring v_s smoothly to zero over SPD_RAMP_T: the vehicle holds on the path."""
-        if not self.running:
-            return "pause refused: the maneuver is not running"
-        if self.paused:
-            return "pause refused: already paused"
-        self._ramp_to(0.0)
-        self.paused = True
-        return None
-
-    def land(self) -> str | None:
-        """Land: hold the path point (v_s ramps to zero over SPD_RAMP_T, as a pause) and lower
-        the reference from there at LND_SPEED [m/s] (fcu.reference.profiles.Descent); on
-        touchdown (z <= LND_ALT + LAND_TOUCH_M) the maneuver ends and the vehicle disarms."""
-        if not self.running:
-            return "land refused: the maneuver is not running"
-        if self.descent is not None:
-            return "land refused: already landing"
-        if not self.paused:
-            self._ramp_to(0.0)
-            self.paused = True
-        self.descent = Descent(self.t, self.values["LND_SPEED"], self.values["SPD_RAMP_T"])
-        self.cfg = self._build_config()
-        return None
-
-    def resume(self) -> str | None:
-        """Bring v_s smoothly back over SPD_RAMP_T after a pause."""
-        if not self.running:
-            return "continue refused: the maneuver is not running"
-        if self.descent is not None:
-            return "continue refused: landing"
-        if not self.paused:
-            return "continue refused: not paused"
-        self._ramp_to(1.0)
-        self.paused = False
-        return None
-
-    def arm(self) -> str | None:
-        """Arm; returns a refusal reason or None."""
-        errs = ptable.validate(self.values)
-        if errs:
-            return f"arming refused: {errs[0]}"
-        self.armed = True
-        return None
-
-    def disarm(self) -> None:
-        """Disarm; ends a running maneuver."""
-        self.stop()
-        self.armed = False
-
-    def start(self) -> str | None:
-        """Start the maneuver at the next frame; returns a refusal reason or None. Without a
-        mission the PTH_ path must pass fcu.params.path_problem (Assumption 1) and
-        path_flyability (tilt, thrust and f_z demand within LIM_TILT, LIM_THR_MAX, LIM_FZ_MIN)."""
-        if not self.armed:
-            return "start refused: not armed"
-        if self.running:
-            return "start refused: the maneuver is already running"
-        if self.mission is None:  # the PTH_ path: Assumption 1, then tilt and thrust demand
-            problem = self.path_verdict()
-            if problem:
-                return f"start refused: {problem}"
-        self.running = True
-        self._start_pending = True
-        self.paused = False
-        self.flying_mission = self.mission
-        self.next_wp = 0
-        self.reached = []
-        # a mission starts from standstill: v_s ramps up over SPD_RAMP_T; the PTH_ path flies
-        # its speed profile as given (the paper's starts at zero by itself)
-        self.scale = (SpeedScale(0.0, 0.0, 1.0, self.values["SPD_RAMP_T"])
-                      if self.mission is not None else None)
-        self.cfg = self._build_config()
-        return None
-
-    def stop(self) -> None:
-        """End the maneuver; outputs go to zero and the plant is held."""
-        self.running = False
-        if self.descent is not None:
-            self.descent = None
-            self.cfg = self._build_config()
         self._start_pending = False
-        self.paused = False
-        self.frozen = False
-        self._resync = False
-        self.reply = (0.0, ZERO_TAU)
+        self._resync = False  # the next step re-anchors the maneuver clock after a failsafe
+        self.navigator.path_verdict()  # checked now, at boot, not in the first start's tick
 
-    def hover_thrust(self) -> float:
-        """MAN_G / k_hat: the thrust that holds the estimated mass, within the thrust limits."""
-        lim = self.cfg.limits
-        u = self.cfg.g / self.st.k_hat
-        return min(max(u, lim.thrust_min), lim.thrust_max) if math.isfinite(u) else 0.0
+    # -- what the other modules read ------------------------------------------------------
+    @property
+    def armed(self) -> bool:
+        return self.commander.armed
 
-    def failsafe_hold(self) -> tuple[float, tuple[float, float, float]]:
-        """The plant link is lost: freeze the controller and the maneuver clock and hold the
-        hover thrust with zero torque (zero outputs if no maneuver runs); returns the output."""
-        if self.running and not self.frozen:
-            self.c.failsafes += 1
-            self.frozen = True
-            self.reply = (self.hover_thrust(), ZERO_TAU)
-        return self.reply
+    @property
+    def running(self) -> bool:
+        return self.commander.running
 
-    def failsafe_clear(self) -> None:
-        """States arrive again: the next frame continues the maneuver where it was frozen."""
-        if self.frozen:
-            self.frozen = False
-            self._resync = True
+    @property
+    def paused(self) -> bool:
+        return self.commander.paused
+
+    @property
+    def landing(self) -> bool:
+        return self.navigator.descent is not None
+
+    @property
+    def cfg(self) -> ControllerConfig:
+        return self.controller.cfg
+
+    @property
+    def st(self) -> ControllerState:
+        return self.controller.st
+
+    @property
+    def ev(self) -> Evaluation | None:
+        return self.controller.ev
+
+    @property
+    def mission(self) -> MissionPlan | None:
+        return self.navigator.mission
+
+    @property
+    def flying_mission(self) -> MissionPlan | None:
+        return self.navigator.flying
+
+    @property
+    def landed_at(self) -> float | None:
+        return self.commander.landed_at
 
     @property
     def t(self) -> float:
-        """Maneuver time of the last frame [s] (0 before the start)."""
+        """Maneuver time of the last step [s] (0 before the start)."""
         if self.t0_usec is None or self.last_usec is None or not self.running:
             return 0.0
         return (self.last_usec - self.t0_usec) / 1e6
 
+    def status(self) -> VehicleStatus:
+        m = self.meas
+        return self.commander.status(None if m is None else m.r[2], self.values["LND_ALT"])
+
+    # -- parameters and commands ----------------------------------------------------------
+    def set_params(self, values: Mapping[str, float]) -> None:
+        """Take a new full parameter set (already validated); applies from the next step."""
+        self.values = dict(values)
+        self.navigator.set_params(self.values)
+        self.controller.configure(self.values)
+
+    def param_locked(self, name: str) -> str | None:
+        """Why parameter ``name`` cannot change now, or None."""
+        if self.running and name.startswith(LOCKED_IN_FLIGHT):
+            return f"{name} cannot change while the maneuver runs"
+        return None
+
+    def set_mission(self, plan: MissionPlan | None) -> None:
+        """Fly ``plan`` (None: the PTH_ path) from the next start on."""
+        self.navigator.set_mission(plan)
+
+    def path_verdict(self) -> str | None:
+        """Why the PTH_ path cannot be flown, or None (cached per parameter set)."""
+        return self.navigator.path_verdict()
+
+    def arm(self) -> str | None:
+        """Arm; returns a refusal reason or None."""
+        return self.commander.arm(self.values)
+
+    def disarm(self) -> None:
+        """Disarm; ends a running maneuver."""
+        self.stop()
+        self.commander.disarm()
+
+    def start(self) -> str | None:
+        """Start the maneuver at the next step; returns a refusal reason or None. Without a
+        mission the PTH_ path must pass Assumption 1 and the flyability check."""
+        reason = self.commander.start_refusal()
+        if reason:
+            return reason
+        problem = self.navigator.start_problem()
+        if problem:
+            return f"start refused: {problem}"
+        self.commander.start()
+        self._start_pending = True
+        self.navigator.start()
+        return None
+
+    def pause(self) -> str | None:
+        """Bring v_s smoothly to zero over SPD_RAMP_T: the vehicle holds on the path."""
+        reason = self.commander.pause_refusal()
+        if reason:
+            return reason
+        self.navigator.pause(self.t)
+        self.commander.paused = True
+        return None
+
+    def resume(self) -> str | None:
+        """Bring v_s smoothly back over SPD_RAMP_T after a pause."""
+        reason = self.commander.resume_refusal()
+        if reason:
+            return reason
+        self.navigator.resume(self.t)
+        self.commander.paused = False
+        return None
+
+    def land(self) -> str | None:
+        """Land: hold the path point (v_s ramps to zero over SPD_RAMP_T, as a pause) and lower
+        the reference from there at LND_SPEED [m/s]; on touchdown (z <= LND_ALT +
+        LAND_TOUCH_M) the maneuver ends and the vehicle disarms."""
+        reason = self.commander.land_refusal()
+        if reason:
+            return reason
+        self.navigator.land(self.t, held=self.commander.paused)
+        self.commander.land()
+        return None
+
+    def stop(self) -> None:
+        """End the maneuver; outputs go to zero and the plant is held."""
+        self.commander.stop()
+        self.navigator.stop()
+        self._start_pending = False
+        self.frozen = False
+        self._resync = False
+        self.reply = ZERO_WRENCH
+
+    def plant_reset(self) -> None:
+        """The plant restarted (its time went backwards): a running maneuver stops, and the
+        next step starts a new clock."""
+        if self.running:
+            self.notify("plant reset detected (time went backwards): maneuver stopped")
+            self.stop()
+        self.last_usec = None
+
+    def landing_text(self) -> str:
+        v = self.values
+        return (f"landing: descending at {v['LND_SPEED']:g} m/s to LND_ALT = "
+                f"{v['LND_ALT']:g} m")
+
+    # -- the ground-station link failsafe ---------------------------------------------------
+    def gcs_lost(self, action: str) -> None:
+        """No ground station for the timeout: ``action`` (GCS_LOSS_ACTIONS) decides what a
+        running maneuver does: continue, hold (pause on the path until MAV_CMD_DO_PAUSE_CONTINUE)
+        or land."""
+        c = self.commander
+        if c.gcs_lost:
+            return
+        c.gcs_lost = True
+        if not self.running:
+            self.notify("ground station link lost (no maneuver running)")
+            return
+        at = f"t = {self.t:.3f} s"
+        if action == "continue":
+            self.notify(f"ground station link lost: continuing the maneuver ({at})")
+        elif action == "land":
+            if not self.landing and self.land() is None:
+                self.notify(f"ground station link lost: {self.landing_text()} ({at})",
+                            Severity.CRITICAL)
+        else:
+            if not self.paused:
+                self.pause()
+                c.gcs_held = True
+            self.notify(f"ground station link lost: holding on the path ({at})",
+                        Severity.CRITICAL)
+
+    def gcs_back(self) -> None:
+        """A ground station talks again: say what the vehicle is doing (a hold stays)."""
+        c = self.commander
+        if not c.gcs_lost:
+            return
+        c.gcs_lost = False
+        held, c.gcs_held = c.gcs_held, False
+        self.notify("ground station link back" + (
+            ": still landing" if self.landing else
+            ": still holding, MAV_CMD_DO_PAUSE_CONTINUE continues" if held and self.paused
+            else ""), Severity.NOTICE)
+
+    # -- the plant-link failsafe ----------------------------------------------------------
+    def hover_thrust(self) -> float:
+        """MAN_G / k_hat: the thrust that holds the estimated mass, within the thrust limits."""
+        return self.controller.hover_thrust()
+
+    def failsafe_hold(self) -> Wrench:
+        """The plant link is lost: freeze the controller and the maneuver clock and hold the
+        hover thrust with zero torque (zero outputs if no maneuver runs); returns the output."""
+        if self.running and not self.frozen:
+            self.failsafes += 1
+            self.frozen = True
+            self.commander.failsafe = True
+            self.reply = Wrench(self.hover_thrust(), (0.0, 0.0, 0.0))
+        return self.reply
+
+    def failsafe_clear(self) -> None:
+        """States arrive again: the next step continues the maneuver where it was frozen."""
+        self.commander.failsafe = False
+        if self.frozen:
+            self.frozen = False
+            self._resync = True
+
     # -- the step -------------------------------------------------------------------------
-    def on_state(self, time_usec: int, m: Measurement) -> tuple[float, tuple[float, float, float]]:
-        """Run one frame; returns (u [N], tau FLU [N m]) to hold until the next frame."""
-        c = self.c
-        c.frames += 1
-        last = self.last_usec
-        if last is not None:
-            if time_usec == last:
-                c.duplicates += 1
-                return self.reply
-            if time_usec < last and last - time_usec <= LATE_WINDOW_US:
-                c.late += 1  # a reordered datagram: the newer state is already in use
-                return self.reply
-            if time_usec < last:
-                c.resets += 1
-                if self.running:
-                    self.notify("plant reset detected (time went backwards): maneuver stopped")
-                    self.stop()
-                last = None
-            elif self._resync or self.frozen:
-                pass  # the blackout is not a missed-frame gap: it is skipped below
-            elif time_usec - last > self.expected_dt_us * 3 // 2:
-                c.missed += (time_usec - last) // self.expected_dt_us - 1
+    def step(self, time_usec: int, m: Measurement) -> Wrench:
+        """Run one step at frame time ``time_usec`` [us] (newer than the last); returns the
+        wrench to hold until the next step."""
         if self.frozen:  # a state during the failsafe ends it
             self.failsafe_clear()
+        last = self.last_usec
         self.last_usec = time_usec
         self.meas = m
-        if not self.running:
+        if not self.commander.running:
             return self.reply
-        cfg = self.cfg
+        ctl = self.controller
         if self._start_pending or last is None:
             self._start_pending = False
             self._resync = False
             self.t0_usec = time_usec
-            rho0 = 0.0 if self.flying_mission is not None else self.values["MAN_RHO0"]
-            self.st = initial_state(self.values["MAN_KHAT0"], rho0)
+            rho0 = 0.0 if self.navigator.flying is not None else self.values["MAN_RHO0"]
+            ctl.reset(self.values["MAN_KHAT0"], rho0)
         elif self._resync:
             # after a failsafe: the maneuver clock skips the blackout (t continues from where it
             # froze) and the controller advances by one nominal period, not over the gap
             self._resync = False
             self.t0_usec += time_usec - last - self.expected_dt_us
-            self.st = advance(cfg, self.st, self.ev, self.expected_dt_us / 1e6)
+            ctl.advance(self.expected_dt_us / 1e6)
         else:
-            self.st = advance(cfg, self.st, self.ev, (time_usec - last) / 1e6)
-        st = self.st
+            ctl.advance((time_usec - last) / 1e6)
         t = (time_usec - self.t0_usec) / 1e6
-        ev = evaluate(cfg, st, m, t)
-        self.ev = ev
-        c.steps += 1
-        if ev.sat:
-            for bit, name in SAT_NAMES.items():
-                if ev.sat & bit:
-                    c.saturations[name] += 1
-        u, tau = ev.u, ev.tau
-        if not (math.isfinite(u) and math.isfinite(tau[0]) and math.isfinite(tau[1])
-                and math.isfinite(tau[2])):
-            c.nonfinite += 1
+        ev = ctl.evaluate(self.navigator.reference, m, t)
+        if ev is None:
             self.notify("non-finite controller output: maneuver stopped, outputs zeroed")
             self.stop()
             return self.reply
-        self.reply = (u, tau)
-        if self.descent is not None and m.r[2] <= self.values["LND_ALT"] + LAND_TOUCH_M:
-            self.landed_at = t
+        self.reply = ev.wrench
+        if self.navigator.touched_down(m.r[2]):
+            self.commander.landed_at = t
             self.notify(f"landed at t = {t:.3f} s (z = {m.r[2]:.3f} m): disarmed")
             self.disarm()
             return self.reply
-        plan = self.flying_mission
-        if plan is not None and self.next_wp < len(plan.knots):
-            reach = self.values["MIS_REACH"]
-            while self.next_wp < len(plan.knots) and st.rho >= plan.knots[self.next_wp] - reach:
-                self.reached.append(plan.waypoint_seqs[self.next_wp])
-                self.next_wp += 1
+        st = ctl.st
+        self.navigator.track(st.rho)
         if self.log_row is not None:
-            r, rd, eta = m.r, ev.r_d, m.eta
+            r, rd, eta, tau = m.r, ev.r_d, m.eta, ev.tau
             self.log_row((t, r[0], r[1], r[2], rd[0], rd[1], rd[2], eta[0], eta[1], eta[2],
                           ev.phi_d, ev.theta_d, ev.psi_d, st.rho, ev.rho_dot, ev.v_s,
-                          1.0 / st.k_hat, u, tau[0], tau[1], tau[2]))
+                          1.0 / st.k_hat, ev.u, tau[0], tau[1], tau[2]))
         return self.reply

@@ -48,6 +48,34 @@ class LogWriter:
         return self.path
 
 
+class Logger:
+    """The onboard logger: one log per maneuver in ``log_dir`` (None: no logging), named
+    ``maneuver_<pid>_<n>.bin``; ``write`` appends a row while a log is open."""
+
+    def __init__(self, log_dir: Path | None) -> None:
+        self.log_dir = Path(log_dir) if log_dir else None
+        self.count = 0
+        self.log: LogWriter | None = None
+
+    def open(self, meta: dict) -> None:
+        if self.log_dir is None:
+            return
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.count += 1
+        self.log = LogWriter(self.log_dir / f"maneuver_{os.getpid()}_{self.count:03d}.bin", meta)
+
+    def write(self, row: tuple[float, ...]) -> None:
+        if self.log is not None:
+            self.log.write(row)
+
+    def close(self) -> tuple[Path, int] | None:
+        """Close the open log; returns (its path, rows) or None if none was open."""
+        if self.log is None:
+            return None
+        log, self.log = self.log, None
+        return log.close(), log.rows
+
+
 def read_log(path: Path) -> tuple[list[tuple[float, ...]], dict]:
     """Read a log; returns (rows, meta). Raises ValueError if it is not one."""
     data = Path(path).read_bytes()

@@ -100,3 +100,21 @@ def cpu(name: str) -> Callable[[str], int]:
         return v
 
     return parse
+
+
+RATE_HZ = (1.0, 10000.0)  # the control and frame rates every process accepts [Hz]
+
+
+def rate_hz(name: str = "--rate") -> Callable[[str], float]:
+    """A control or frame rate within RATE_HZ [Hz]."""
+    return bounded(name, RATE_HZ[0], RATE_HZ[1], unit="Hz")
+
+
+def udp_port(name: str, lo: int = 0) -> Callable[[str], int]:
+    """A UDP port number within [lo, 65535] (0: any free port)."""
+    return int_range(name, lo, 65535)
+
+
+def sysid(name: str = "--sysid") -> Callable[[str], int]:
+    """A MAVLink system id within [1, 255]."""
+    return int_range(name, 1, 255)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-Vec3 = tuple[float, float, float]
+from fcu.contracts import Vec3
 
 FUNCTIONS = ("lin", "sin", "cos", "atan", "tanh")
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fcu.reference.path import Vec3
+from fcu.contracts import Vec3
 
 
 @dataclass(frozen=True, slots=True)

@@ -33,7 +33,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fcu.reference.path import Vec3
+from fcu.contracts import Vec3
 
 #: Relative safety margin subtracted by ``SplinePath.min_tangent_norm`` (times max |r_d^rho|) to
 #: cover floating-point rounding of the otherwise exact per-segment minimum.

@@ -16,7 +16,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from fcu.control import ControllerState, Measurement, evaluate, state_derivatives
-from fcu.params import controller_config
+from fcu.modules.controller import config_from_params
+from fcu.modules.navigator.param_path import param_reference
 from sim_bridge.plant import derivatives as plant_derivatives
 from sim_bridge.scenario import Scenario
 
@@ -32,12 +33,13 @@ def _unpack(y) -> tuple[tuple[float, ...], ControllerState]:
 def reference_trajectory(sc: Scenario, t_eval: np.ndarray, rtol: float = 1e-10,
                          atol: float = 1e-12, method: str = "DOP853") -> np.ndarray:
     """Integrate the continuous closed loop; return the 27 states at ``t_eval`` (rows)."""
-    cfg = controller_config(sc.params)
+    cfg = config_from_params(sc.params)
+    ref = param_reference(sc.params)
     p = sc.plant
 
     def rhs(t: float, y: np.ndarray) -> list[float]:
         s, c = _unpack(y)
-        ev = evaluate(cfg, c, Measurement(s[0:3], s[3:6], s[6:9], s[9:12]), t)
+        ev = evaluate(cfg, ref, c, Measurement(s[0:3], s[3:6], s[6:9], s[9:12]), t)
         ds = plant_derivatives(s, ev.u, ev.tau, p)
         dk, drho, dw, d21, d22, d31, d32 = state_derivatives(cfg, c, ev)
         return [*ds, dk, drho, dw, *d21, *d22, *d31, *d32]

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from fcu.control import Measurement
 from fcu.modules.core import FirmwareCore
+from fcu.modules.navigator.mission import build_plan
 from sim_bridge.plant import ground_contact, rk4_step
 from sim_bridge.scenario import Scenario
 
@@ -30,8 +30,6 @@ def run_closed_loop(sc: Scenario, duration: float, rate: float, substeps: int = 
     sat_all = 0
     core = FirmwareCore(sc.params, rate, log_row=rows.append)
     if sc.waypoints:
-        from fcu.modules.navigator.mission import build_plan
-
         plan = build_plan(sc.mission_items(), sc.params)
         if isinstance(plan, str):  # load_scenario checked it already
             raise ValueError(plan)
@@ -44,13 +42,13 @@ def run_closed_loop(sc: Scenario, duration: float, rate: float, substeps: int = 
     s = sc.initial
     every = max(1, n // 200)
     for k in range(n + 1):
-        u, tau = core.on_state(k * dt_us, Measurement(s[0:3], s[3:6], s[6:9], s[9:12]))
+        w = core.step(k * dt_us, s.measurement())
         sat_all |= core.ev.sat
         if not core.running:  # the failsafe stopped the maneuver (non-finite output)
             break
         if k == n:
             break
-        s = ground_contact(rk4_step(s, u, tau, sc.plant, dt, substeps))
+        s = ground_contact(rk4_step(s, w.u, w.tau, sc.plant, dt, substeps))
         if progress is not None and k % every == 0:
             progress(k, n)
     if progress is not None:

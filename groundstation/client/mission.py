@@ -26,7 +26,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fcu.modules.gcs.mission_server import MISSION_TYPE, MissionItem, result_name
+from fcu.mavlink.mission_item import MISSION_TYPE, MissionItem, result_name
 from groundstation.client.vehicle import REASON_LINGER, ClientError, Message, VehicleClient
 
 M = mavlink

@@ -45,7 +45,7 @@ from typing import BinaryIO
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu.mavlink.link import Addr, UdpLink
-from fcu.modules.gcs.param_server import f32, f32_str, int32_to_wire
+from fcu.mavlink.text import c_string, f32, f32_str, int32_to_wire
 from fcu.params import BY_NAME
 
 M = mavlink
@@ -104,12 +104,6 @@ def result_name(result: int) -> str:
     """MAV_RESULT name without its prefix, e.g. ``ACCEPTED``."""
     e = M.enums.get("MAV_RESULT", {}).get(result)
     return e.name.removeprefix("MAV_RESULT_") if e is not None else f"RESULT_{result}"
-
-
-def _text(field: object) -> str:
-    if isinstance(field, (bytes, bytearray)):
-        field = bytes(field).decode("ascii", errors="replace")
-    return str(field).split("\x00", 1)[0]
 
 
 class VehicleClient:
@@ -224,7 +218,7 @@ class VehicleClient:
         return out
 
     def _statustext(self, msg: Message, now: float) -> None:
-        text = _text(msg.text)
+        text = c_string(msg.text)
         chunk_id = int(getattr(msg, "id", 0) or 0)
         if chunk_id == 0:
             self._add_text(text)
@@ -316,7 +310,7 @@ class VehicleClient:
                 count = n if count is None else count
                 if i not in got:
                     last_new = time.monotonic()
-                got[i] = (_text(msg.param_id), decode_param_value(msg.param_value,
+                got[i] = (c_string(msg.param_id), decode_param_value(msg.param_value,
                                                                   msg.param_type))
             now = time.monotonic()
             if now - last_new < PARAM_LIST_QUIET:
@@ -338,7 +332,7 @@ class VehicleClient:
         for _ in range(max(1, retries)):
             self._request_read(name=name)
             msg = self._wait_for(lambda m: m.get_type() == "PARAM_VALUE"
-                                 and _text(m.param_id) == name
+                                 and c_string(m.param_id) == name
                                  or self._unknown_reported(name), timeout)
             if msg is None:
                 continue
@@ -375,7 +369,7 @@ class VehicleClient:
         for _ in range(max(1, retries)):
             self.send(msg_out)
             echo = self._wait_for(lambda m: m.get_type() == "PARAM_VALUE"
-                                  and _text(m.param_id) == name
+                                  and c_string(m.param_id) == name
                                   or self._unknown_reported(name), timeout)
             texts += self._take_texts()
             if echo is None:

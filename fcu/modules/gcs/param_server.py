@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import struct
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -38,84 +37,21 @@ from fcu.mavlink.params_file import (
     read_entries,
     write_params,
 )
+from fcu.mavlink.text import (
+    c_string,
+    f32,
+    f32_str,
+    int32_to_wire,
+    statustext_messages,
+    wire_to_int32,
+)
 
 Addr = Any  # whatever the link's send() takes as a destination, e.g. (host, port)
 SendFn = Callable[[mavlink.MAVLink_message, Addr], Any]
 
-STATUSTEXT_LEN = 50  # bytes of text per STATUSTEXT chunk
-_MAX_CHUNKS = 8  # longer reasons are cut (a STATUSTEXT is for a short human message)
-
-#: Names whose value can change the outcome of ``fcu.params.path_problem`` (its inputs).
-_PATH_PREFIXES = ("PTH_",)
-_PATH_NAMES = frozenset({"SPD_MODE", "MAN_RHO0"})
-
-
-# -- float32 / int32 wire helpers ----------------------------------------------------------
-def f32(x: float) -> float:
-    """Round a float to the nearest float32 (what a MAVLink float field carries); beyond
-    float32's range this is +-inf."""
-    try:
-        return struct.unpack("<f", struct.pack("<f", x))[0]
-    except OverflowError:
-        return math.copysign(math.inf, x)
-
-
-def int32_to_wire(v: int) -> float:
-    """PX4's bytewise INT32 encoding: the float whose float32 bytes are ``v``'s int32 bytes."""
-    return struct.unpack("<f", struct.pack("<i", v))[0]
-
-
-def wire_to_int32(x: float) -> int:
-    """Inverse of ``int32_to_wire``: the int32 whose bytes are the float32 ``x``'s bytes.
-
-    Exact for every int32 except those whose bytes form a signalling NaN (0x7f800001..0x7fbfffff
-    and 0xff800001..0xffbfffff), which Python's float conversion quiets; no table range
-    comes near them."""
-    return struct.unpack("<i", struct.pack("<f", x))[0]
-
-
-def f32_str(x: float) -> str:
-    """The shortest decimal text that reads back as the same float32 (``0.1`` not
-    ``0.10000000149011612``); for messages and range checks."""
-    if not math.isfinite(x):
-        return repr(x)
-    for digits in range(1, 10):
-        s = f"{x:.{digits}g}"
-        if f32(float(s)) == x:
-            return repr(float(s)).removesuffix(".0") if "e" in s and abs(x) < 1e15 else s
-    return repr(x)
-
-
 def _type_name(t: int) -> str:
     e = mavlink.enums.get("MAV_PARAM_TYPE", {}).get(t)
     return e.name.removeprefix("MAV_PARAM_TYPE_") if e is not None else f"type {t}"
-
-
-def _name_of(param_id: object) -> str:
-    """A parameter name from a received param_id: str or bytes, NUL-padded or (16 chars) not."""
-    if isinstance(param_id, (bytes, bytearray)):
-        param_id = bytes(param_id).decode("ascii", errors="replace")
-    return str(param_id).split("\x00", 1)[0]
-
-
-def statustext_messages(severity: int, text: str,
-                        chunk_id: int = 0) -> list[mavlink.MAVLink_statustext_message]:
-    """STATUSTEXT message(s) for ``text`` (ASCII; other characters become ``?``).
-
-    Up to 50 bytes: one message with id 0. Longer: MAVLink 2 chunks with id ``chunk_id``
-    (non-zero) and chunk_seq 0, 1, ...; the last chunk holds a NUL (an empty chunk follows when
-    the text is an exact multiple of 50 bytes), at most ``_MAX_CHUNKS`` chunks.
-    """
-    data = text.encode("ascii", errors="replace")
-    if len(data) <= STATUSTEXT_LEN:
-        return [mavlink.MAVLink_statustext_message(severity, data, 0, 0)]
-    data = data[: STATUSTEXT_LEN * _MAX_CHUNKS - 1]
-    chunk_id = chunk_id or 1
-    chunks = [data[i:i + STATUSTEXT_LEN] for i in range(0, len(data), STATUSTEXT_LEN)]
-    if len(chunks[-1]) == STATUSTEXT_LEN:
-        chunks.append(b"")
-    return [mavlink.MAVLink_statustext_message(severity, c, chunk_id, seq)
-            for seq, c in enumerate(chunks)]
 
 
 class ParamServer:
@@ -129,14 +65,19 @@ class ParamServer:
     sending ticks [s].
 
     ``locked``: optional hook ``name -> reason | None``; a reason refuses any change of that
-    parameter (e.g. the path while a maneuver is flying).
+    parameter (e.g. the path while a maneuver is flying). ``check``: optional whole-table check
+    beyond the ranges, ``(values, changed name or None) -> reason | None`` (the firmware passes
+    fcu.modules.navigator.param_path.table_problem, the path's Assumption 1).
     ``warnings``: what went wrong loading or saving the store (strings, newest last).
     """
 
     def __init__(self, store_path: Path | str | None, sysid: int, compid: int = 1,
                  send: SendFn | None = None,
                  on_change: Callable[[dict[str, float]], None] | None = None,
-                 burst: int = 10, interval: float = 0.002) -> None:
+                 burst: int = 10, interval: float = 0.002,
+                 locked: Callable[[str], str | None] | None = None,
+                 check: Callable[[dict[str, float], str | None], str | None] | None = None
+                 ) -> None:
         if send is None:
             raise TypeError("ParamServer needs a send(msg, addr) callable")
         self.store_path = Path(store_path) if store_path is not None else None
@@ -146,7 +87,8 @@ class ParamServer:
         self.on_change = on_change
         self.burst = max(1, int(burst))
         self.interval = float(interval)
-        self.locked: Callable[[str], str | None] | None = None
+        self.locked = locked
+        self.check = check
         self.warnings: list[str] = []
         self._index = {p.name: i for i, p in enumerate(P.PARAMS)}
         self._values: dict[str, float] = {p.name: self._wire_value(p, p.default)
@@ -196,9 +138,7 @@ class ParamServer:
         errors = P.validate(check)
         if errors:
             return "; ".join(errors)
-        if changed is None or changed.startswith(_PATH_PREFIXES) or changed in _PATH_NAMES:
-            return P.path_problem(check)
-        return None
+        return self.check(check, changed) if self.check is not None else None
 
     def _refusal(self, p: P.ParamDef, v: float) -> str | None:
         """Why ``v`` (wire-rounded) is not acceptable for ``p`` on its own, or None."""
@@ -350,7 +290,7 @@ class ParamServer:
     def _handle_read(self, msg: Any, addr: Addr) -> None:
         index = int(msg.param_index)
         if index == -1:
-            name = _name_of(msg.param_id)
+            name = c_string(msg.param_id)
             i = self._index.get(name)
             if i is None:
                 self._warn(f"unknown parameter {name}", addr)
@@ -378,7 +318,7 @@ class ParamServer:
         return v, None
 
     def _handle_set(self, msg: Any, addr: Addr) -> None:
-        name = _name_of(msg.param_id)
+        name = c_string(msg.param_id)
         p = P.BY_NAME.get(name)
         if p is None:
             self._warn(f"unknown parameter {name}", addr)

@@ -1,6 +1,7 @@
 """Ground-station telemetry: which messages stream at what interval, and how they are built.
 
-Every stream runs on the firmware clock (the plant's clock in lockstep, the wall clock in
+Builders read a ``Snapshot`` of the firmware's state, never the firmware itself. Every stream
+runs on the firmware clock (the plant's clock in lockstep, the wall clock in
 real time) and waits at least its interval of wall time between sends; HEARTBEAT is sent at
 1 Hz of wall time so a ground station sees the vehicle even before the plant connects.
 Intervals are per link and settable with MAV_CMD_SET_MESSAGE_INTERVAL (interval in us; -1
@@ -18,9 +19,14 @@ t..tau_z, t in data[0]) in float32, which ``gcs record`` asks for.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu import frames
+from fcu.contracts import Measurement, VehicleStatus
+from fcu.control import ControllerState, Evaluation
+from fcu.mavlink import px4_modes
 
 M = mavlink
 HEARTBEAT = M.MAVLINK_MSG_ID_HEARTBEAT
@@ -43,17 +49,6 @@ DEFAULT_INTERVALS: dict[int, float] = {
     DEBUG_FLOAT_ARRAY: 0.0,
 }
 STREAMABLE = set(DEFAULT_INTERVALS) | {HEARTBEAT}
-
-# PX4 custom modes (main mode << 16 | sub mode << 24): AUTO.MISSION while the maneuver runs,
-# AUTO.LOITER otherwise.
-PX4_AUTO = 4
-PX4_AUTO_LOITER = 3
-PX4_AUTO_MISSION = 4
-
-
-def px4_custom_mode(running: bool) -> int:
-    return (PX4_AUTO << 16) | ((PX4_AUTO_MISSION if running else PX4_AUTO_LOITER) << 24)
-
 
 class StreamSchedule:
     """Per-link message intervals and due times on the firmware clock [s]."""
@@ -102,36 +97,64 @@ class StreamSchedule:
             self.next_wall[mid] = 0.0
 
 
-def heartbeat(armed: bool, running: bool) -> M.MAVLink_heartbeat_message:
+@dataclass(frozen=True, slots=True)
+class Snapshot:
+    """What the streams report, read once from the firmware when something is due: the vehicle
+    status, the latest measurement and (while a maneuver runs) evaluation, the controller state,
+    link and loop health. Builders only read it."""
+
+    status: VehicleStatus
+    meas: Measurement | None
+    ev: Evaluation | None  # None unless a maneuver runs
+    st: ControllerState
+    thrust_max: float  # [N] LIM_THR_MAX, ATTITUDE_TARGET's thrust is u / thrust_max
+    plant_alive: bool
+    load_permille: int
+    dropped: int  # datagrams and messages dropped on every link
+    drop_rate_permyriad: int
+    missed: int
+    duplicates: int
+    resets: int
+    overruns: int
+    sat_count: int
+    lockstep: bool
+    jitter_us: float  # real time: the largest period error since the last report [us]
+    row: tuple[float, ...] | None  # the latest telemetry row
+    row_usec: int
+
+
+def heartbeat(status: VehicleStatus) -> M.MAVLink_heartbeat_message:
+    """HEARTBEAT for the ground stations: PX4's custom mode of the commander's mode;
+    MAV_STATE_CRITICAL while the plant-link failsafe holds the vehicle."""
     base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED \
         | M.MAV_MODE_FLAG_STABILIZE_ENABLED | M.MAV_MODE_FLAG_AUTO_ENABLED
-    if armed:
+    if status.armed:
         base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-    state = M.MAV_STATE_ACTIVE if armed else M.MAV_STATE_STANDBY
+    state = M.MAV_STATE_ACTIVE if status.armed else M.MAV_STATE_STANDBY
+    if status.failsafe:
+        state = M.MAV_STATE_CRITICAL
     return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
-                                       px4_custom_mode(running), state, 3)
+                                       px4_modes.custom_mode_of(status.mode), state, 3)
 
 
-def build(mid: int, fw, time_boot_ms: int) -> list[M.MAVLink_message]:
-    """Messages for stream ``mid`` from the firmware's latest state (``fw`` is fcu.app.Firmware)."""
-    core = fw.core
-    m = core.meas
-    ev = core.ev if core.running else None
+def build(mid: int, snap: Snapshot, time_boot_ms: int) -> list[M.MAVLink_message]:
+    """Messages for stream ``mid`` from a snapshot of the firmware's state."""
+    m = snap.meas
+    ev = snap.ev
     if mid == SYS_STATUS:
         sensors = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
                    | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
                    | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
                    | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL)
-        health = sensors if fw.plant_alive() else 0
-        drops = fw.dropped_total()
-        load = min(1000, fw.load_permille())
+        health = sensors if snap.plant_alive else 0
         return [M.MAVLink_sys_status_message(
             onboard_control_sensors_present=sensors, onboard_control_sensors_enabled=sensors,
-            onboard_control_sensors_health=health, load=load, voltage_battery=0,
-            current_battery=-1, battery_remaining=-1,
-            drop_rate_comm=min(10000, fw.drop_rate_permyriad()), errors_comm=min(65535, drops),
-            errors_count1=min(65535, core.c.missed), errors_count2=min(65535, core.c.duplicates),
-            errors_count3=min(65535, core.c.resets), errors_count4=fw.overruns & 0xFFFF)]
+            onboard_control_sensors_health=health, load=min(1000, snap.load_permille),
+            voltage_battery=0, current_battery=-1, battery_remaining=-1,
+            drop_rate_comm=min(10000, snap.drop_rate_permyriad),
+            errors_comm=min(65535, snap.dropped), errors_count1=min(65535, snap.missed),
+            errors_count2=min(65535, snap.duplicates), errors_count3=min(65535, snap.resets),
+            errors_count4=snap.overruns & 0xFFFF)]
     if m is None:
         return []
     if mid == ATTITUDE:
@@ -147,7 +170,7 @@ def build(mid: int, fw, time_boot_ms: int) -> list[M.MAVLink_message]:
     if mid == ATTITUDE_TARGET:
         q = frames.quat_enu_flu_to_ned_frd(frames.quat_from_euler(ev.phi_d, ev.theta_d,
                                                                   ev.psi_d))
-        tmax = core.cfg.limits.thrust_max
+        tmax = snap.thrust_max
         thrust = ev.u / tmax if tmax > 0 else 0.0
         # body rates are not commanded by this message: ignore them (type_mask bits 0-2)
         return [M.MAVLink_attitude_target_message(time_boot_ms, 0b00000111, list(q), 0.0, 0.0,
@@ -158,27 +181,25 @@ def build(mid: int, fw, time_boot_ms: int) -> list[M.MAVLink_message]:
         return [M.MAVLink_position_target_local_ned_message(
             time_boot_ms, M.MAV_FRAME_LOCAL_NED, mask, x, y, z, 0, 0, 0, 0, 0, 0, 0, 0)]
     if mid == NAMED_VALUE_FLOAT:
-        st = core.st
-        out = [M.MAVLink_named_value_float_message(time_boot_ms, b"m_hat", 1.0 / st.k_hat),
-               M.MAVLink_named_value_float_message(time_boot_ms, b"rho", st.rho),
-               M.MAVLink_named_value_float_message(time_boot_ms, b"w_s", st.w_s),
-               M.MAVLink_named_value_float_message(time_boot_ms, b"v_s", ev.v_s)]
-        out.append(M.MAVLink_named_value_float_message(
-            time_boot_ms, b"sat_count", float(sum(core.c.saturations.values()))))
-        # every datagram or message dropped on any link (SYS_STATUS errors_comm stops at 65535)
-        out.append(M.MAVLink_named_value_float_message(time_boot_ms, b"dropped",
-                                                       float(fw.dropped_total())))
-        if not fw.lockstep:  # real time: the loop's health since the last report
-            out.append(M.MAVLink_named_value_float_message(time_boot_ms, b"jitter_us",
-                                                           fw.jitter_window_max))
-            out.append(M.MAVLink_named_value_float_message(time_boot_ms, b"overruns",
-                                                           float(fw.overruns)))
-            fw.jitter_window_max = 0.0
-        return out
+        return _named_values(snap, ev, time_boot_ms)
     if mid == DEBUG_FLOAT_ARRAY:
-        row = fw.last_row
+        row = snap.row
         if row is None:
             return []
         data = list(row) + [0.0] * (58 - len(row))
-        return [M.MAVLink_debug_float_array_message(fw.last_row_usec, b"maneuver", 1, data)]
+        return [M.MAVLink_debug_float_array_message(snap.row_usec, b"maneuver", 1, data)]
     return []
+
+
+def _named_values(snap: Snapshot, ev: Evaluation, time_boot_ms: int) -> list[M.MAVLink_message]:
+    st = snap.st
+    nv = M.MAVLink_named_value_float_message
+    out = [nv(time_boot_ms, b"m_hat", 1.0 / st.k_hat), nv(time_boot_ms, b"rho", st.rho),
+           nv(time_boot_ms, b"w_s", st.w_s), nv(time_boot_ms, b"v_s", ev.v_s),
+           nv(time_boot_ms, b"sat_count", float(snap.sat_count)),
+           # every datagram or message dropped on any link (SYS_STATUS errors_comm stops at 65535)
+           nv(time_boot_ms, b"dropped", float(snap.dropped))]
+    if not snap.lockstep:  # real time: the loop's health since the last report
+        out.append(nv(time_boot_ms, b"jitter_us", snap.jitter_us))
+        out.append(nv(time_boot_ms, b"overruns", float(snap.overruns)))
+    return out

@@ -30,9 +30,10 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as M
 
 from fcu.frames import geodetic_to_enu
-from fcu.modules.gcs.mission_server import MissionItem
+from fcu.mavlink.mission_item import MissionItem
 from fcu.reference.spline import MissionSpeed, SplinePath
 
+MAX_MISSION_ITEMS = 500  # the firmware's mission store holds this many items
 NAV_WAYPOINT = M.MAV_CMD_NAV_WAYPOINT
 CHANGE_SPEED = M.MAV_CMD_DO_CHANGE_SPEED
 LOCAL_FRAMES = (M.MAV_FRAME_LOCAL_ENU, M.MAV_FRAME_LOCAL_NED)

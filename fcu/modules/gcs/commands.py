@@ -1,0 +1,216 @@
+"""COMMAND_LONG from the ground stations, dispatched through one table of small handlers.
+
+Each handler takes the command (``Command``, decoded once from COMMAND_LONG) and the link it
+came on, acts on the firmware through the narrow ``CommandTarget`` interface, and returns an
+``Outcome``: the MAV_RESULT for the COMMAND_ACK, an optional STATUSTEXT (the reason of a
+refusal, or what was done), messages to send the requester after the ack, and an optional
+action to run after the ack (a reboot). A command for another system or component is ignored;
+one without a handler is answered MAV_RESULT_UNSUPPORTED.
+
+    MAV_CMD_COMPONENT_ARM_DISARM          param1 1 arm, 0 disarm (ends a running maneuver)
+    MAV_CMD_MISSION_START                 start the maneuver (the mission, or the PTH_ path)
+    MAV_CMD_DO_PAUSE_CONTINUE             param1 0 pause (hold on the path), 1 continue
+    MAV_CMD_NAV_LAND                      land: hold the path point, descend, disarm on touchdown
+    MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN     param1 1: reboot (disarmed only)
+    MAV_CMD_SET_MESSAGE_INTERVAL          param1 message id, param2 interval [us] (-1 off,
+                                          0 default)
+    MAV_CMD_REQUEST_MESSAGE               param1 message id: sent once
+    MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES   AUTOPILOT_VERSION
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from fcu.contracts import Severity
+from fcu.modules.core import FirmwareCore
+from fcu.modules.gcs.streams import StreamSchedule
+
+M = mavlink
+ACCEPTED, DENIED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED
+
+
+def param_int(x: float) -> int:
+    """A command float parameter that carries an integer; -1 for NaN, inf or a fraction (no
+    command takes -1 where an id or an option is meant, so it is refused downstream)."""
+    if not math.isfinite(x) or x != int(x):
+        return -1
+    return int(x)
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """One command: its MAV_CMD id, params 1..7, and who sent it to whom."""
+
+    command: int
+    params: tuple[float, ...]
+    target_system: int
+    target_component: int
+    source_system: int
+    source_component: int
+
+    @classmethod
+    def from_long(cls, msg: Any) -> Command:
+        return cls(int(msg.command), (msg.param1, msg.param2, msg.param3, msg.param4,
+                                      msg.param5, msg.param6, msg.param7),
+                   int(msg.target_system), int(msg.target_component), msg.get_srcSystem(),
+                   msg.get_srcComponent())
+
+    @property
+    def param1(self) -> float:
+        return self.params[0]
+
+    @property
+    def param2(self) -> float:
+        return self.params[1]
+
+
+@dataclass
+class Outcome:
+    """What a handler decided: the COMMAND_ACK result, a STATUSTEXT, replies, a later action."""
+
+    result: int
+    text: str | None = None
+    severity: Severity = Severity.WARNING
+    replies: list[M.MAVLink_message] = field(default_factory=list)
+    then: Callable[[], None] | None = None
+
+    @classmethod
+    def ok(cls, text: str | None = None) -> Outcome:
+        return cls(ACCEPTED, text, Severity.INFO)
+
+    @classmethod
+    def refused(cls, text: str, result: int = DENIED) -> Outcome:
+        return cls(result, text, Severity.WARNING)
+
+
+class CommandTarget(Protocol):
+    """What the commands act on: the firmware process (fcu.app.Firmware)."""
+
+    core: FirmwareCore
+    lockstep: bool
+
+    def plant_alive(self) -> bool: ...
+
+    def maneuver_started(self) -> None: ...
+
+    def maneuver_ended(self) -> None: ...
+
+    def reboot(self) -> None: ...
+
+    def one_shot(self, mid: int) -> list[M.MAVLink_message]: ...
+
+    def statustext(self, text: str, severity: int = ...) -> None: ...
+
+
+class Link(Protocol):
+    """The ground-station link a command came on (fcu.modules.gcs.links.GcsLink)."""
+
+    sched: StreamSchedule
+
+    def send(self, msg: M.MAVLink_message, addr: Any) -> bool: ...
+
+
+class CommandDispatcher:
+    """COMMAND_LONG -> handler -> COMMAND_ACK (+ STATUSTEXT, replies, action)."""
+
+    def __init__(self, sysid: int, target: CommandTarget, compid: int = 1) -> None:
+        self.sysid = sysid
+        self.compid = compid
+        self.target = target
+        self.table: dict[int, Callable[[Command, Link], Outcome]] = {
+            M.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
+            M.MAV_CMD_MISSION_START: self._mission_start,
+            M.MAV_CMD_DO_PAUSE_CONTINUE: self._pause_continue,
+            M.MAV_CMD_NAV_LAND: self._land,
+            M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self._reboot,
+            M.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_interval,
+            M.MAV_CMD_REQUEST_MESSAGE: self._request_message,
+            M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._request_capabilities,
+        }
+
+    def handle(self, msg: Any, link: Link, addr: Any) -> None:
+        """Answer one COMMAND_LONG received on ``link`` from ``addr``."""
+        if msg.target_system not in (0, self.sysid) or msg.target_component not in (0, self.compid):
+            return
+        cmd = Command.from_long(msg)
+        handler = self.table.get(cmd.command)
+        out = handler(cmd, link) if handler is not None else Outcome(M.MAV_RESULT_UNSUPPORTED)
+        if out.text:
+            self.target.statustext(out.text, out.severity)
+        link.send(M.MAVLink_command_ack_message(cmd.command, out.result, 0, 0,
+                                                cmd.source_system, cmd.source_component), addr)
+        for m in out.replies:
+            link.send(m, addr)
+        if out.then is not None:
+            out.then()
+
+    # -- the vehicle ----------------------------------------------------------------------
+    def _arm_disarm(self, cmd: Command, link: Link) -> Outcome:
+        core = self.target.core
+        if cmd.param1 not in (0.0, 1.0):
+            return Outcome.refused(f"arm/disarm refused: param1 must be 1 or 0, got "
+                                   f"{cmd.param1:g}")
+        if cmd.param1 == 1.0:
+            reason = core.arm()
+            return Outcome.refused(reason) if reason else Outcome.ok("armed")
+        was = core.running
+        core.disarm()
+        self.target.maneuver_ended()
+        return Outcome.ok("disarmed" + (": maneuver stopped" if was else ""))
+
+    def _mission_start(self, cmd: Command, link: Link) -> Outcome:
+        t = self.target
+        if t.lockstep and not t.plant_alive():
+            return Outcome.refused("start refused: no state from the plant",
+                                   M.MAV_RESULT_TEMPORARILY_REJECTED)
+        reason = t.core.start()
+        if reason:
+            return Outcome.refused(reason)
+        t.maneuver_started()
+        return Outcome.ok("maneuver started")
+
+    def _pause_continue(self, cmd: Command, link: Link) -> Outcome:
+        core = self.target.core
+        if cmd.param1 not in (0.0, 1.0):
+            return Outcome.refused(f"pause/continue refused: param1 must be 0 or 1, got "
+                                   f"{cmd.param1:g}")
+        pause = cmd.param1 == 0.0
+        reason = core.pause() if pause else core.resume()
+        if reason:
+            return Outcome.refused(reason)
+        return Outcome.ok("paused: holding on the path" if pause else "continuing")
+
+    def _land(self, cmd: Command, link: Link) -> Outcome:
+        core = self.target.core
+        reason = core.land()
+        return Outcome.refused(reason) if reason else Outcome.ok(core.landing_text())
+
+    def _reboot(self, cmd: Command, link: Link) -> Outcome:
+        if param_int(cmd.param1) != 1:
+            return Outcome.refused("only reboot (param1 = 1) is supported",
+                                   M.MAV_RESULT_UNSUPPORTED)
+        if self.target.core.armed:
+            return Outcome.refused("reboot refused: disarm first")
+        return Outcome(ACCEPTED, then=self.target.reboot)
+
+    # -- the MAVLink module ---------------------------------------------------------------
+    def _set_interval(self, cmd: Command, link: Link) -> Outcome:
+        iv = cmd.param2 if math.isfinite(cmd.param2) else None
+        good = iv is not None and link.sched.set_interval(param_int(cmd.param1), iv)
+        return Outcome(ACCEPTED if good else DENIED)
+
+    def _one_shot(self, mid: int) -> Outcome:
+        out = self.target.one_shot(mid)
+        return Outcome(ACCEPTED if out else DENIED, replies=out)
+
+    def _request_message(self, cmd: Command, link: Link) -> Outcome:
+        return self._one_shot(param_int(cmd.param1))
+
+    def _request_capabilities(self, cmd: Command, link: Link) -> Outcome:
+        return self._one_shot(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)

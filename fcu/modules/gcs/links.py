@@ -1,0 +1,127 @@
+"""The firmware's ground-station links: the UDP ports ground stations talk to, their peers,
+telemetry schedules, STATUSTEXT broadcast and the shedding of floods.
+
+Each port (``--gcs-port``, ``--api-port``) is one ``GcsLink``: a UdpLink (signing optional)
+answering whoever talks to it, with its own StreamSchedule. A peer that says nothing for
+PEER_TIMEOUT_S stops getting telemetry; a new peer is greeted with a HEARTBEAT before it is
+answered. ``receive`` decodes at most GCS_BATCH datagrams per link per poll, and sheds those past
+the deadline it is given (the real-time tick), so a flood cannot stall the control loop.
+``on_heard`` is told when a ground station spoke, for the ground-station link failsafe (with
+signing, only a signed message proves the link).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from fcu.contracts import Severity
+from fcu.mavlink.link import Addr, UdpLink
+from fcu.mavlink.text import statustext_messages
+from fcu.modules.gcs.streams import StreamSchedule
+
+M = mavlink
+PEER_TIMEOUT_S = 10.0  # a ground station that says nothing for this long stops getting telemetry
+GCS_BATCH = 64  # datagrams read from one ground-station link per poll (a flood is shed)
+
+
+@dataclass
+class GcsLink:
+    """One ground-station port: its UDP link and its telemetry schedule."""
+
+    link: UdpLink
+    sched: StreamSchedule = field(default_factory=StreamSchedule)
+
+    def send(self, msg: M.MAVLink_message, addr: Addr) -> bool:
+        return self.link.send(msg, addr)
+
+
+class GroundStations:
+    """Every ground-station link of the firmware."""
+
+    def __init__(self, bind: str, ports: tuple[int, ...], sysid: int,
+                 signing_key: bytes | None = None,
+                 greeting: Callable[[], M.MAVLink_message] | None = None,
+                 on_heard: Callable[[float], None] | None = None) -> None:
+        self.links = [GcsLink(UdpLink(bind=(bind, p), sysid=sysid, compid=1,
+                                      signing_key=signing_key)) for p in ports]
+        self.signing = signing_key is not None
+        self.greeting = greeting  # the HEARTBEAT a new peer gets first
+        self.on_heard = on_heard  # called with the time a ground station proved the link
+        self._addr_link: dict[Addr, GcsLink] = {}
+        self._text_id = 0
+
+    # -- sending --------------------------------------------------------------------------
+    def send_to(self, msg: M.MAVLink_message, addr: Addr) -> None:
+        """Send to ``addr`` on the link it talked to us on."""
+        g = self._addr_link.get(addr)
+        if g is not None:
+            g.link.send(msg, addr)
+
+    def broadcast(self, msg: M.MAVLink_message) -> None:
+        for g in self.links:
+            g.link.send_to_peers(msg)
+
+    def statustext(self, text: str, severity: int = Severity.WARNING) -> None:
+        """Send a STATUSTEXT to every ground station (and echo it on stderr)."""
+        print(f"fcu: {text}", file=sys.stderr)
+        self._text_id = self._text_id % 65535 + 1
+        for msg in statustext_messages(int(severity), text, self._text_id):
+            self.broadcast(msg)
+
+    def forget_silent_peers(self, now: float) -> None:
+        for g in self.links:
+            peers = g.link.peers
+            for addr, seen in list(peers.items()):
+                if now - seen > PEER_TIMEOUT_S:
+                    del peers[addr]
+
+    def reset_schedules(self) -> None:
+        for g in self.links:
+            g.sched.reset_clock()
+
+    # -- receiving ------------------------------------------------------------------------
+    def socks(self) -> list:
+        return [g.link.sock for g in self.links]
+
+    def receive(self, ready: list, now: float, deadline: float | None = None
+                ) -> Iterator[tuple[M.MAVLink_message, GcsLink, Addr]]:
+        """Every message that arrived on the ready links (sockets in ``ready``), decoded until
+        ``deadline`` [s monotonic] and shed after it."""
+        for g in self.links:
+            link = g.link
+            if link.sock not in ready:
+                continue
+            msgs = link.recv(now, GCS_BATCH, deadline)
+            if msgs and self.on_heard is not None and (
+                    not link.signing or any(m.get_signed() for m, _ in msgs)):
+                self.on_heard(now)  # with signing, only a signed message proves the link
+            while link.new_peers:  # greet a new ground station before answering it
+                addr = link.new_peers.pop()
+                if self.greeting is not None:
+                    link.send(self.greeting(), addr)
+            while link.notices:  # the first refusal of each kind by signing on this link
+                self.statustext(link.notices.pop(0))
+            for msg, addr in msgs:
+                self._addr_link[addr] = g
+                yield msg, g, addr
+
+    # -- accounting -----------------------------------------------------------------------
+    def dropped(self) -> int:
+        return sum(g.link.stats.rx_dropped for g in self.links)
+
+    def received(self) -> int:
+        return sum(g.link.stats.rx_datagrams for g in self.links)
+
+    def signing_summary(self) -> str:
+        st = [g.link.stats for g in self.links]
+        return (f"signing refused: unsigned {sum(x.rejected_unsigned for x in st)}, "
+                f"bad signature {sum(x.rejected_bad_signature for x in st)}, replay "
+                f"{sum(x.rejected_replay for x in st)}")
+
+    def close(self) -> None:
+        for g in self.links:
+            g.link.close()

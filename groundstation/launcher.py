@@ -1,0 +1,173 @@
+"""Starting and stopping the stack's processes (``fcu``, ``sim-bridge``) for the ground
+station's launcher commands (``gcs sitl``, ``gcs bench``): the ports of a vehicle in PX4's
+instance scheme, the options passed through, each child in its own process group with its
+output in a log file, and a shutdown that leaves no process behind (SIGTERM, then SIGKILL).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from groundstation.client.vehicle import ClientError, VehicleClient
+
+
+class ProcessDied(RuntimeError):
+    """One of the stack's processes exited while the flight needed it."""
+
+
+class Cancelled(RuntimeError):
+    """The flight was cancelled (Ctrl-C in the ground station)."""
+
+MAX_VEHICLES = 10  # api ports 14540 + i must stay below the gcs base port 14550
+
+
+@dataclass
+class Ports:
+    """UDP ports of one vehicle: the bridge's plant port, the firmware's gcs and api ports."""
+
+    plant: int = 4560
+    gcs: int = 14550
+    api: int = 14540
+
+    def instance(self, i: int) -> Ports:
+        """PX4's instance scheme: instance i (system id i + 1) adds i to every port."""
+        return Ports(self.plant + i, self.gcs + i, self.api + i)
+
+
+@dataclass(frozen=True)
+class StackOptions:
+    """Options passed through to the processes: link faults injected by the bridge
+    (probabilities per datagram, ``delay_ms`` [ms], ``fault_seed``), the bridge's lockstep
+    ``resend_timeout`` [s wall], and the firmware's failsafes (``plant_timeout`` [s wall],
+    ``gcs_timeout`` [s; simulated in lockstep, 0 = off], ``gcs_loss_action``). The defaults
+    are the processes' own; values are validated by the command line (fcu.platform.argtypes).
+    ``rt_priority``: SCHED_FIFO priority of both processes in real time (0 = normal)."""
+
+    loss: float = 0.0
+    dup: float = 0.0
+    reorder: float = 0.0
+    delay_ms: float = 0.0
+    fault_seed: int = 0
+    resend_timeout: float = 0.05
+    plant_timeout: float = 0.5
+    gcs_timeout: float = 0.0
+    gcs_loss_action: str = "hold"
+    rt_priority: int = 0  # both processes: SCHED_FIFO priority in real time (0 = normal)
+
+    @property
+    def faults(self) -> bool:
+        """True if the bridge injects any link fault."""
+        return bool(self.loss or self.dup or self.reorder or self.delay_ms)
+
+    def bridge_args(self) -> list[str]:
+        """sim-bridge options for the values that are not its defaults."""
+        d = StackOptions()
+        out: list[str] = []
+        for opt, name in (("--loss", "loss"), ("--dup", "dup"), ("--reorder", "reorder"),
+                          ("--delay", "delay_ms"), ("--resend-timeout", "resend_timeout")):
+            if getattr(self, name) != getattr(d, name):
+                out += [opt, repr(float(getattr(self, name)))]
+        if self.fault_seed != d.fault_seed:
+            out += ["--fault-seed", str(self.fault_seed)]
+        return out + self._rt_args()
+
+    def _rt_args(self) -> list[str]:
+        return ["--rt-priority", str(self.rt_priority)] if self.rt_priority else []
+
+    def fcu_args(self) -> list[str]:
+        """fcu options for the values that are not its defaults."""
+        d = StackOptions()
+        out: list[str] = []
+        for opt, name in (("--plant-timeout", "plant_timeout"),
+                          ("--gcs-timeout", "gcs_timeout")):
+            if getattr(self, name) != getattr(d, name):
+                out += [opt, repr(float(getattr(self, name)))]
+        if self.gcs_loss_action != d.gcs_loss_action:
+            out += ["--gcs-loss-action", self.gcs_loss_action]
+        return out + self._rt_args()
+
+
+@dataclass
+class Child:
+    name: str
+    proc: subprocess.Popen
+    log: Path
+
+    def check(self) -> None:
+        code = self.proc.poll()
+        if code is not None:
+            tail = _tail(self.log)
+            raise ProcessDied(f"{self.name} exited with code {code}" + (f": {tail}" if tail
+                                                                         else ""))
+
+
+def _tail(path: Path, n: int = 1) -> str:
+    try:
+        lines = [ln for ln in path.read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    return " | ".join(lines[-n:])
+
+
+def spawn(name: str, argv: list[str], log: Path) -> Child:
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    f = open(log, "wb")
+    try:
+        proc = subprocess.Popen([sys.executable, *argv], stdin=subprocess.DEVNULL,
+                                stdout=f, stderr=subprocess.STDOUT, env=env,
+                                start_new_session=True)
+    finally:
+        f.close()
+    return Child(name, proc, log)
+
+
+def lockstep_cpu(instance: int) -> int:
+    """The CPU for a lockstep vehicle's firmware and plant: vehicle ``instance`` (0-based) on
+    the allowed CPUs in turn. The pair never computes at the same time, and a wake-up on the
+    same CPU is a plain context switch, several times cheaper here than waking another
+    (docs/performance.md)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    return cpus[instance % len(cpus)]
+
+
+def wait_for_vehicle(client: VehicleClient, alive, timeout: float = 15.0) -> None:
+    """Wait for the firmware's heartbeat, calling ``alive()`` (which raises when a process of
+    the stack died) between tries. Raises ClientError after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while True:
+        alive()
+        try:
+            client.wait_heartbeat(0.5)
+            return
+        except ClientError:
+            if time.monotonic() > deadline:
+                raise ClientError(f"no heartbeat from the firmware at {client.where} within "
+                                  f"{timeout:g} s") from None
+
+
+def stop_children(children: list[Child], grace: float = 5.0) -> None:
+    """SIGTERM every child's process group, wait, then SIGKILL what is left."""
+    for c in children:
+        if c.proc.poll() is None:
+            try:
+                os.killpg(c.proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + grace
+    for c in children:
+        try:
+            c.proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            try:
+                os.killpg(c.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            c.proc.wait()
