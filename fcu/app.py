@@ -61,7 +61,7 @@ from fcu.modules.logger import Logger
 from fcu.modules.navigator.param_path import table_problem
 from fcu.modules.options import PLANT_TIMEOUT_S, add_failsafe_options
 from fcu.modules.plant_link import NativePlantLink
-from fcu.platform.argtypes import bounded, hostport
+from fcu.platform.argtypes import OneLineParser, bounded, hostport, rate_hz, sysid, udp_port
 from fcu.platform.scheduling import add_scheduling_options, apply_scheduling
 
 M = mavlink
@@ -444,15 +444,15 @@ class Firmware:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="fcu", description="maneuver-sitl firmware")
+    ap = OneLineParser(prog="fcu", description="maneuver-sitl firmware")
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    ap.add_argument("--rate", type=float, default=500.0, help="control rate [Hz]")
+    ap.add_argument("--rate", type=rate_hz(), default=500.0, help="control rate [Hz]")
     ap.add_argument("--plant", type=hostport, default=("127.0.0.1", 4560),
                     help="the sim-bridge's HOST:PORT")
     ap.add_argument("--bind", default="127.0.0.1", help="address every port binds to")
-    ap.add_argument("--gcs-port", type=int, default=14550)
-    ap.add_argument("--api-port", type=int, default=14540)
-    ap.add_argument("--sysid", type=int, default=1)
+    ap.add_argument("--gcs-port", type=udp_port("--gcs-port"), default=14550)
+    ap.add_argument("--api-port", type=udp_port("--api-port"), default=14540)
+    ap.add_argument("--sysid", type=sysid(), default=1)
     ap.add_argument("--params", type=Path, default=None,
                     help="parameter file (persisted; default parameters_sys<ID>.params)")
     ap.add_argument("--log-dir", type=Path, default=None, help="onboard log directory")
@@ -469,32 +469,27 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _signing_key(path: Path | None) -> bytes | None:
+    """The key of ``--signing-key FILE`` (ValueError naming the file); a warning on stderr if
+    others can read it."""
+    if path is None:
+        return None
+    from fcu.mavlink.signing import key_file_warning, load_key
+
+    key = load_key(path)
+    warning = key_file_warning(path)
+    if warning:
+        print(f"fcu: warning: {warning}", file=sys.stderr)
+    return key
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    errors = []
-    if not (math.isfinite(args.rate) and 1.0 <= args.rate <= 10000.0):
-        errors.append(f"--rate must be within [1, 10000] Hz, got {args.rate:g}")
-    if not 1 <= args.sysid <= 255:
-        errors.append(f"--sysid must be within [1, 255], got {args.sysid}")
-    for name in ("gcs_port", "api_port"):
-        p = getattr(args, name)
-        if not 0 <= p < 65536:
-            errors.append(f"--{name.replace('_', '-')} must be a UDP port, got {p}")
-    if errors:
-        print(f"fcu: error: {errors[0]}", file=sys.stderr)
+    try:
+        key = _signing_key(args.signing_key)
+    except ValueError as e:  # names the file, never its content
+        print(f"fcu: error: {e}", file=sys.stderr)
         return 2
-    key = None
-    if args.signing_key is not None:
-        from fcu.mavlink.signing import key_file_warning, load_key
-
-        try:
-            key = load_key(args.signing_key)
-        except ValueError as e:  # names the file, never its content
-            print(f"fcu: error: {e}", file=sys.stderr)
-            return 2
-        warning = key_file_warning(args.signing_key)
-        if warning:
-            print(f"fcu: warning: {warning}", file=sys.stderr)
     params_file = args.params or Path(f"parameters_sys{args.sysid}.params")
     try:
         fw = Firmware(args.mode, args.rate, args.plant, args.bind, (args.gcs_port, args.api_port),

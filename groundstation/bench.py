@@ -245,93 +245,71 @@ class _Reader(threading.Thread):
             self.error = e
 
 
-def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
-    """Fly the paper in real time at ``rate`` Hz for ``seconds`` of wall time with two
-    ground-station clients streaming at 50 Hz; the firmware's period error and overruns.
+def _realtime_stack(rate: float, out: Path, ports: list[int]) -> tuple[list, object]:
+    """Start a real-time bridge and firmware on ``ports`` (plant, gcs, api); returns (the
+    children, the firmware's)."""
+    from groundstation.launcher import spawn
 
-    Returns p50, p99, max [us], overruns, and (not in the JSON) steps, the ATTITUDE rate
-    received on each link [Hz] and the firmware's CPU use while flying (fraction of one CPU).
-    """
+    plant, gcs, api = ports
+    bridge = spawn("sim-bridge", [
+        "-m", "sim_bridge.bridge", "paper", "--port", str(plant), "--rate", f"{rate:g}",
+        "--realtime", "--quiet", "--rt-priority", str(RT_PRIORITY)], out / "sim-bridge.log")
+    fcu = spawn("fcu", [
+        "-m", "fcu.app", "--mode", "realtime", "--rate", f"{rate:g}", "--plant",
+        f"127.0.0.1:{plant}", "--gcs-port", str(gcs), "--api-port", str(api),
+        "--params", str(out / "fcu.params"), "--log-dir", str(out / "logs"),
+        "--rt-priority", str(RT_PRIORITY)], out / "fcu.log")
+    return [bridge, fcu], fcu
+
+
+def _fly_streaming(clients: list, alive) -> None:
+    """Upload the paper, stream every message at 50 Hz to every client, arm and start."""
     from fcu.modules.gcs import streams
     from groundstation.client.upload import upload_scenario
-    from groundstation.client.vehicle import ClientError, VehicleClient
-    from groundstation.launcher import ProcessDied, spawn, stop_children, wait_for_vehicle
+    from groundstation.client.vehicle import ClientError
     from sim_bridge.scenario import load_scenario
 
-    sc = load_scenario("paper")
-    plant, gcs, api = free_ports(3)
-    with tempfile.TemporaryDirectory(prefix="gcs-bench-") as d:
-        out = Path(d)
-        children = []
-        clients: list[VehicleClient] = []
-        stop = threading.Event()
-        readers: list[_Reader] = []
-        try:
-            children.append(spawn("sim-bridge", [
-                "-m", "sim_bridge.bridge", "paper", "--port", str(plant), "--rate", f"{rate:g}",
-                "--realtime", "--quiet", "--rt-priority", str(RT_PRIORITY)],
-                out / "sim-bridge.log"))
-            fcu = spawn("fcu", [
-                "-m", "fcu.app", "--mode", "realtime", "--rate", f"{rate:g}", "--plant",
-                f"127.0.0.1:{plant}", "--gcs-port", str(gcs), "--api-port", str(api),
-                "--params", str(out / "fcu.params"), "--log-dir", str(out / "logs"),
-                "--rt-priority", str(RT_PRIORITY)],
-                out / "fcu.log")
-            children.append(fcu)
+    main = clients[0]
+    res, _ = upload_scenario(main, load_scenario("paper"))
+    if not res.ok:
+        raise ClientError("upload refused: " + res.refusals())
+    for c in clients:
+        for mid in streams.DEFAULT_INTERVALS:
+            if c.set_message_interval(mid, STREAM_INTERVAL_US) != 0:
+                raise ClientError(f"SET_MESSAGE_INTERVAL {mid} refused on {c.where}")
+    deadline = time.monotonic() + 10.0  # the plant's state reaches the firmware
+    while not any(m.get_type() == "LOCAL_POSITION_NED" for m in main.recv(0.05)):
+        alive()
+        if time.monotonic() > deadline:
+            raise RuntimeError("no plant state reached the firmware within 10 s")
+    if main.arm() != 0:
+        raise ClientError(f"arming refused: {main.last_reason}")
+    if main.start() != 0:
+        raise ClientError(f"start refused: {main.last_reason}")
 
-            def alive() -> None:
-                for c in children:
-                    c.check()
 
-            for port in (gcs, api):
-                clients.append(VehicleClient("127.0.0.1", port))
-            for c in clients:
-                wait_for_vehicle(c, alive)
-            main = clients[0]
-            res, _ = upload_scenario(main, sc)
-            if not res.ok:
-                raise ClientError("upload refused: " + res.refusals())
-            for c in clients:
-                for mid in streams.DEFAULT_INTERVALS:
-                    if c.set_message_interval(mid, STREAM_INTERVAL_US) != 0:
-                        raise ClientError(f"SET_MESSAGE_INTERVAL {mid} refused on {c.where}")
-            deadline = time.monotonic() + 10.0  # the plant's state reaches the firmware
-            while not any(m.get_type() == "LOCAL_POSITION_NED" for m in main.recv(0.05)):
-                alive()
-                if time.monotonic() > deadline:
-                    raise RuntimeError("no plant state reached the firmware within 10 s")
-            if main.arm() != 0:
-                raise ClientError(f"arming refused: {main.last_reason}")
-            if main.start() != 0:
-                raise ClientError(f"start refused: {main.last_reason}")
-            readers = [_Reader(c, stop) for c in clients]
-            for r in readers:
-                r.start()
-            t0 = time.monotonic()
-            cpu0 = _cpu_seconds(fcu.proc.pid)
-            while time.monotonic() - t0 < seconds:
-                alive()
-                for r in readers:
-                    if r.error is not None:
-                        raise r.error
-                time.sleep(0.1)
-            counts = [Counter(r.counts) for r in readers]
-            span = time.monotonic() - t0
-            cpu = (_cpu_seconds(fcu.proc.pid) - cpu0) / span
-            alive()
-            os.killpg(fcu.proc.pid, signal.SIGTERM)  # still flying: its exit line is the result
-            try:
-                fcu.proc.wait(15)
-            except subprocess.TimeoutExpired:
-                raise RuntimeError("the firmware did not exit within 15 s of SIGTERM") from None
-        finally:
-            stop.set()
-            for r in readers:
-                r.join(5)
-            stop_children(children)
-            for c in clients:
-                c.close()
-        text = (out / "fcu.log").read_text(errors="replace")
+def _listen(readers: list[_Reader], pid: int, seconds: float, alive) -> tuple[list, float, float]:
+    """Let the readers count for ``seconds``; returns (their counts, the span [s], the
+    firmware's CPU use meanwhile, a fraction of one CPU)."""
+    for r in readers:
+        r.start()
+    t0 = time.monotonic()
+    cpu0 = _cpu_seconds(pid)
+    while time.monotonic() - t0 < seconds:
+        alive()
+        for r in readers:
+            if r.error is not None:
+                raise r.error
+        time.sleep(0.1)
+    counts = [Counter(r.counts) for r in readers]
+    span = time.monotonic() - t0
+    return counts, span, (_cpu_seconds(pid) - cpu0) / span
+
+
+def _jitter_of(text: str, rate: float) -> dict:
+    """The period-error figures of the firmware's exit line in its log ``text``."""
+    from groundstation.launcher import ProcessDied
+
     line = next((ln for ln in reversed(text.splitlines()) if "exit:" in ln), "")
     m = EXIT_LINE.search(line)
     if not m:
@@ -341,8 +319,56 @@ def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
     if n_steps == 0:
         raise RuntimeError(f"the firmware ran no control step at {rate:g} Hz: {line!r}")
     return {"p50": int(m.group(2)), "p99": int(m.group(3)), "max": int(m.group(4)),
-            "overruns": int(m.group(1)), "steps": n_steps,
-            "rx_hz": [c["ATTITUDE"] / span for c in counts], "cpu": cpu}
+            "overruns": int(m.group(1)), "steps": n_steps}
+
+
+def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
+    """Fly the paper in real time at ``rate`` Hz for ``seconds`` of wall time with two
+    ground-station clients streaming at 50 Hz; the firmware's period error and overruns.
+
+    Returns p50, p99, max [us], overruns, and (not in the JSON) steps, the ATTITUDE rate
+    received on each link [Hz] and the firmware's CPU use while flying (fraction of one CPU).
+    """
+    from groundstation.client.vehicle import VehicleClient
+    from groundstation.launcher import stop_children, wait_for_vehicle
+
+    ports = free_ports(3)
+    with tempfile.TemporaryDirectory(prefix="gcs-bench-") as d:
+        out = Path(d)
+        children: list = []
+        clients: list[VehicleClient] = []
+        stop = threading.Event()
+        readers: list[_Reader] = []
+        try:
+            children, fcu = _realtime_stack(rate, out, ports)
+
+            def alive() -> None:
+                for c in children:
+                    c.check()
+
+            clients = [VehicleClient("127.0.0.1", port) for port in ports[1:]]
+            for c in clients:
+                wait_for_vehicle(c, alive)
+            _fly_streaming(clients, alive)
+            readers = [_Reader(c, stop) for c in clients]
+            counts, span, cpu = _listen(readers, fcu.proc.pid, seconds, alive)
+            alive()
+            os.killpg(fcu.proc.pid, signal.SIGTERM)  # still flying: its exit line is the result
+            try:
+                fcu.proc.wait(15)
+            except subprocess.TimeoutExpired:
+                raise RuntimeError("the firmware did not exit within 15 s of SIGTERM") from None
+        finally:
+            stop.set()
+            for r in readers:
+                if r.is_alive():
+                    r.join(5)
+            stop_children(children)
+            for c in clients:
+                c.close()
+        text = (out / "fcu.log").read_text(errors="replace")
+    return {**_jitter_of(text, rate), "rx_hz": [c["ATTITUDE"] / span for c in counts],
+            "cpu": cpu}
 
 
 def _cpu_seconds(pid: int) -> float:

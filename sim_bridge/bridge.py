@@ -73,7 +73,16 @@ from fcu.mavlink.plant_messages import (
     decode_actuators,
     encode_odometry,
 )
-from fcu.platform.argtypes import bounded, int_range, number, positive, rate_hz, sysid, udp_port
+from fcu.platform.argtypes import (
+    OneLineParser,
+    bounded,
+    int_range,
+    number,
+    positive,
+    rate_hz,
+    sysid,
+    udp_port,
+)
 from fcu.platform.scheduling import add_scheduling_options, apply_scheduling
 from sim_bridge.faults import FaultInjector, FaultSpec, FaultStats, add_fault_options
 from sim_bridge.plant import VEHICLE_BY_KEY, PlantParams, VehicleState, ground_contact, rk4_step
@@ -512,15 +521,8 @@ class Bridge:
 
 
 # -- command line ----------------------------------------------------------------------------
-class _Parser(argparse.ArgumentParser):
-    """argparse with single-line errors (exit 2)."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"{self.prog}: {message}\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="sim-bridge", description="The quadrotor plant (2.1) as a MAVLink 2 UDP "
+    p = OneLineParser(prog="sim-bridge", description="The quadrotor plant (2.1) as a MAVLink 2 UDP "
                 "simulator for the firmware (lockstep by default).")
     p.add_argument("scenario", nargs="?", default="paper",
                    help="built-in scenario name or TOML path (vehicle and initial state; "
@@ -559,13 +561,26 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _bridge(a: argparse.Namespace, sc, link: UdpLink) -> Bridge:
+    """The bridge the options and the scenario describe (the options override the scenario)."""
+    plant = PlantParams(m=a.mass if a.mass is not None else sc.plant.m, g=sc.plant.g,
+                        J=tuple(a.inertia) if a.inertia is not None else sc.plant.J)
+    initial = sc.initial
+    if a.pos is not None:
+        initial = initial._replace(x=a.pos[0], y=a.pos[1], z=a.pos[2])
+    faults = FaultSpec(a.loss, a.dup, a.reorder, a.delay / 1000.0, a.fault_seed)
+    return Bridge(plant, initial, a.rate if a.rate is not None else sc.rate,
+                  REALTIME_MODE if a.realtime else LOCKSTEP_MODE, link, substeps=a.substeps,
+                  resend_timeout=a.resend_timeout, quiet=a.quiet, log=sys.stderr,
+                  faults=faults, stand=sc.stand if a.stand is None else a.stand)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point (console script ``sim-bridge``); returns the exit code."""
     from sim_bridge.scenario import ScenarioError, load_scenario
 
-    parser = build_parser()
     try:
-        a = parser.parse_args(argv)
+        a = build_parser().parse_args(argv)
     except SystemExit as e:  # bad option (one line already printed) or --help
         return e.code if isinstance(e.code, int) else 2
     err = sys.stderr
@@ -574,13 +589,6 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as e:
         print(f"sim-bridge: {e}", file=err)
         return 2
-    rate = a.rate if a.rate is not None else sc.rate
-    plant = PlantParams(m=a.mass if a.mass is not None else sc.plant.m, g=sc.plant.g,
-                        J=tuple(a.inertia) if a.inertia is not None else sc.plant.J)
-    initial = sc.initial
-    if a.pos is not None:
-        initial = initial._replace(x=a.pos[0], y=a.pos[1], z=a.pos[2])
-    stand = sc.stand if a.stand is None else a.stand
     try:
         link = UdpLink(bind=(a.bind, a.port), sysid=a.sysid, compid=a.compid)
     except (OSError, OverflowError, ValueError) as e:
@@ -590,10 +598,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     for w in apply_scheduling(a.cpu, a.rt_priority, a.realtime):
         print(f"sim-bridge: warning: {w}", file=err)
-    faults = FaultSpec(a.loss, a.dup, a.reorder, a.delay / 1000.0, a.fault_seed)
-    bridge = Bridge(plant, initial, rate, REALTIME_MODE if a.realtime else LOCKSTEP_MODE, link,
-                    substeps=a.substeps, resend_timeout=a.resend_timeout, quiet=a.quiet, log=err,
-                    faults=faults, stand=stand)
+    bridge = _bridge(a, sc, link)
 
     def on_signal(signum: int, frame: object) -> None:
         bridge.stop()
@@ -604,14 +609,7 @@ def main(argv: list[str] | None = None) -> int:
             previous[sig] = signal.signal(sig, on_signal)
         except ValueError:  # not the main thread: the caller stops the bridge itself
             pass
-    host, port = link.address
-    bridge._notice(f"{sc.name}: m={plant.m:g} kg g={plant.g:g} m/s^2 J={plant.J}, "
-                   f"{bridge.mode} at {bridge.rate:g} Hz (dt {bridge.dt_us} us)"
-                   f"{', on a stand until the maneuver starts' if stand else ''}; listening on "
-                   f"{host}:{port}, waiting for the firmware's HEARTBEAT")
-    if faults.active:
-        bridge._notice(f"injecting link faults: loss {a.loss:g}, dup {a.dup:g}, reorder "
-                       f"{a.reorder:g}, delay {a.delay:g} ms, seed {a.fault_seed}")
+    _announce(bridge, sc.name, link)
     try:
         bridge.run()
     finally:
@@ -620,6 +618,18 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(sig, handler)
     print(bridge.summary(), file=err, flush=True)
     return 0
+
+
+def _announce(bridge: Bridge, name: str, link: UdpLink) -> None:
+    host, port = link.address
+    p, f = bridge.params, bridge.faults
+    bridge._notice(f"{name}: m={p.m:g} kg g={p.g:g} m/s^2 J={p.J}, {bridge.mode} at "
+                   f"{bridge.rate:g} Hz (dt {bridge.dt_us} us)"
+                   f"{', on a stand until the maneuver starts' if bridge.stand else ''}; "
+                   f"listening on {host}:{port}, waiting for the firmware's HEARTBEAT")
+    if f.active:
+        bridge._notice(f"injecting link faults: loss {f.loss:g}, dup {f.dup:g}, reorder "
+                       f"{f.reorder:g}, delay {f.delay * 1000.0:g} ms, seed {f.seed}")
 
 
 if __name__ == "__main__":

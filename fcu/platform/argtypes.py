@@ -9,6 +9,14 @@ import os
 from collections.abc import Callable
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``PROG: error: argument --X: ...`` and exit 2 (the usage
+    is for --help, not for every mistake)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def hostport(text: str) -> tuple[str, int]:
     """``HOST:PORT`` -> (host, port)."""
     host, _, port = text.rpartition(":")

@@ -79,6 +79,35 @@ def _natural_second_derivatives(h: Sequence[float], y: Sequence[float]) -> list[
     return [0.0, *_thomas(sub, diag, sup, rhs), 0.0]
 
 
+def _checked_points(waypoints: Sequence[Sequence[float]]) -> list[Vec3]:
+    """The waypoints as 3-float tuples; ValueError naming the index of a bad one."""
+    pts: list[Vec3] = []
+    for i, w in enumerate(waypoints):
+        if len(w) != 3:
+            raise ValueError(f"waypoint {i} has {len(w)} coordinates, "
+                             "expected 3 (x, y, z in ENU metres)")
+        p = (float(w[0]), float(w[1]), float(w[2]))
+        if not all(math.isfinite(c) for c in p):
+            raise ValueError(f"waypoint {i} has a non-finite coordinate: {p}")
+        pts.append(p)
+    if len(pts) < 2:
+        raise ValueError(f"a spline path needs at least 2 waypoints (indices 0 and 1), "
+                         f"got {len(pts)}")
+    return pts
+
+
+def _chords(pts: list[Vec3]) -> list[float]:
+    """The chord lengths between consecutive waypoints; ValueError for a zero one."""
+    h: list[float] = []
+    for i in range(1, len(pts)):
+        chord = math.dist(pts[i - 1], pts[i])
+        if not chord > 0.0:
+            raise ValueError(f"waypoint {i} duplicates waypoint {i - 1} "
+                             f"(zero chord length at {pts[i]})")
+        h.append(chord)
+    return h
+
+
 class SplinePath:
     """A C² natural cubic spline r_d(rho) through waypoints, rho = cumulative chord length [m].
 
@@ -90,25 +119,8 @@ class SplinePath:
     __slots__ = ("_knots", "_waypoints", "_coef", "_n", "_end", "_w0", "_t0", "_wn", "_tn", "_m")
 
     def __init__(self, waypoints: Sequence[Sequence[float]]) -> None:
-        pts: list[Vec3] = []
-        for i, w in enumerate(waypoints):
-            if len(w) != 3:
-                raise ValueError(f"waypoint {i} has {len(w)} coordinates, "
-                                 "expected 3 (x, y, z in ENU metres)")
-            p = (float(w[0]), float(w[1]), float(w[2]))
-            if not all(math.isfinite(c) for c in p):
-                raise ValueError(f"waypoint {i} has a non-finite coordinate: {p}")
-            pts.append(p)
-        if len(pts) < 2:
-            raise ValueError(f"a spline path needs at least 2 waypoints (indices 0 and 1), "
-                             f"got {len(pts)}")
-        h: list[float] = []
-        for i in range(1, len(pts)):
-            chord = math.dist(pts[i - 1], pts[i])
-            if not chord > 0.0:
-                raise ValueError(f"waypoint {i} duplicates waypoint {i - 1} "
-                                 f"(zero chord length at {pts[i]})")
-            h.append(chord)
+        pts = _checked_points(waypoints)
+        h = _chords(pts)
         knots = [0.0]
         for hi in h:
             knots.append(knots[-1] + hi)

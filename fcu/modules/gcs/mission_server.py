@@ -267,22 +267,26 @@ class MissionServer:
             if mission_type != MISSION_TYPE:
                 self._other_type(t, peer, mission_type)
                 return True
-            if t == "MISSION_COUNT":
-                self._handle_count(int(msg.count), peer, now)
-            elif t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
-                self._handle_item(msg, t == "MISSION_ITEM_INT", peer, now)
-            elif t == "MISSION_REQUEST_LIST":
-                self._handle_list(peer, now)
-            elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-                self._handle_request(int(msg.seq), peer, now)
-            elif t == "MISSION_ACK":
-                self._handle_ack(int(msg.type), peer)
-            else:  # MISSION_CLEAR_ALL
-                self._handle_clear(peer, MISSION_TYPE)
+            self._dispatch(t, msg, peer, now)
         except Exception as e:  # noqa: BLE001 - a malformed message must not stop the firmware
             self.notices.append(f"{t} from {addr} not handled: {type(e).__name__}: {e}")
             return False
         return True
+
+    def _dispatch(self, t: str, msg: Any, peer: Peer, now: float) -> None:
+        """One mission-protocol message of the flight-plan type, by its type."""
+        if t == "MISSION_COUNT":
+            self._handle_count(int(msg.count), peer, now)
+        elif t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            self._handle_item(msg, t == "MISSION_ITEM_INT", peer, now)
+        elif t == "MISSION_REQUEST_LIST":
+            self._handle_list(peer, now)
+        elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            self._handle_request(int(msg.seq), peer, now)
+        elif t == "MISSION_ACK":
+            self._handle_ack(int(msg.type), peer)
+        else:  # MISSION_CLEAR_ALL
+            self._handle_clear(peer, MISSION_TYPE)
 
     def _other_type(self, t: str, peer: Peer, mission_type: int) -> None:
         if t == "MISSION_CLEAR_ALL" and mission_type == M.MAV_MISSION_TYPE_ALL:

@@ -137,58 +137,84 @@ def heartbeat(status: VehicleStatus) -> M.MAVLink_heartbeat_message:
                                        px4_modes.custom_mode_of(status.mode), state, 3)
 
 
-def build(mid: int, snap: Snapshot, time_boot_ms: int) -> list[M.MAVLink_message]:
-    """Messages for stream ``mid`` from a snapshot of the firmware's state."""
+def _sys_status(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
+    sensors = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+               | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+               | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+               | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL)
+    health = sensors if snap.plant_alive else 0
+    return [M.MAVLink_sys_status_message(
+        onboard_control_sensors_present=sensors, onboard_control_sensors_enabled=sensors,
+        onboard_control_sensors_health=health, load=min(1000, snap.load_permille),
+        voltage_battery=0, current_battery=-1, battery_remaining=-1,
+        drop_rate_comm=min(10000, snap.drop_rate_permyriad),
+        errors_comm=min(65535, snap.dropped), errors_count1=min(65535, snap.missed),
+        errors_count2=min(65535, snap.duplicates), errors_count3=min(65535, snap.resets),
+        errors_count4=snap.overruns & 0xFFFF)]
+
+
+def _attitude(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
     m = snap.meas
+    phi, theta, psi = frames.euler_enu_to_ned(*m.eta)
+    p, q, r = frames.flu_to_frd(m.omega)
+    return [M.MAVLink_attitude_message(t_ms, phi, theta, psi, p, q, r)]
+
+
+def _local_position(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
+    m = snap.meas
+    x, y, z = frames.enu_to_ned(m.r)
+    vx, vy, vz = frames.enu_to_ned(m.v)
+    return [M.MAVLink_local_position_ned_message(t_ms, x, y, z, vx, vy, vz)]
+
+
+def _attitude_target(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
     ev = snap.ev
-    if mid == SYS_STATUS:
-        sensors = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                   | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-                   | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-                   | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL)
-        health = sensors if snap.plant_alive else 0
-        return [M.MAVLink_sys_status_message(
-            onboard_control_sensors_present=sensors, onboard_control_sensors_enabled=sensors,
-            onboard_control_sensors_health=health, load=min(1000, snap.load_permille),
-            voltage_battery=0, current_battery=-1, battery_remaining=-1,
-            drop_rate_comm=min(10000, snap.drop_rate_permyriad),
-            errors_comm=min(65535, snap.dropped), errors_count1=min(65535, snap.missed),
-            errors_count2=min(65535, snap.duplicates), errors_count3=min(65535, snap.resets),
-            errors_count4=snap.overruns & 0xFFFF)]
-    if m is None:
+    q = frames.quat_enu_flu_to_ned_frd(frames.quat_from_euler(ev.phi_d, ev.theta_d, ev.psi_d))
+    tmax = snap.thrust_max
+    thrust = ev.u / tmax if tmax > 0 else 0.0
+    # body rates are not commanded by this message: ignore them (type_mask bits 0-2)
+    return [M.MAVLink_attitude_target_message(t_ms, 0b00000111, list(q), 0.0, 0.0, 0.0,
+                                              thrust)]
+
+
+def _position_target(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
+    x, y, z = frames.enu_to_ned(snap.ev.r_d)
+    mask = 0b0000_1111_1111_1000  # position only
+    return [M.MAVLink_position_target_local_ned_message(
+        t_ms, M.MAV_FRAME_LOCAL_NED, mask, x, y, z, 0, 0, 0, 0, 0, 0, 0, 0)]
+
+
+def _debug_row(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
+    row = snap.row
+    if row is None:
         return []
-    if mid == ATTITUDE:
-        phi, theta, psi = frames.euler_enu_to_ned(*m.eta)
-        p, q, r = frames.flu_to_frd(m.omega)
-        return [M.MAVLink_attitude_message(time_boot_ms, phi, theta, psi, p, q, r)]
-    if mid == LOCAL_POSITION_NED:
-        x, y, z = frames.enu_to_ned(m.r)
-        vx, vy, vz = frames.enu_to_ned(m.v)
-        return [M.MAVLink_local_position_ned_message(time_boot_ms, x, y, z, vx, vy, vz)]
-    if ev is None:
+    data = list(row) + [0.0] * (58 - len(row))
+    return [M.MAVLink_debug_float_array_message(snap.row_usec, b"maneuver", 1, data)]
+
+
+#: stream -> (what the snapshot must hold: "" always, "meas" a measurement, "ev" a running
+#: maneuver's evaluation; the builder)
+_BUILDERS = {
+    SYS_STATUS: ("", _sys_status),
+    ATTITUDE: ("meas", _attitude),
+    LOCAL_POSITION_NED: ("meas", _local_position),
+    ATTITUDE_TARGET: ("ev", _attitude_target),
+    POSITION_TARGET_LOCAL_NED: ("ev", _position_target),
+    NAMED_VALUE_FLOAT: ("ev", lambda snap, t_ms: _named_values(snap, snap.ev, t_ms)),
+    DEBUG_FLOAT_ARRAY: ("ev", _debug_row),
+}
+
+
+def build(mid: int, snap: Snapshot, time_boot_ms: int) -> list[M.MAVLink_message]:
+    """Messages for stream ``mid`` from a snapshot of the firmware's state (none when the
+    snapshot lacks what the stream reports)."""
+    entry = _BUILDERS.get(mid)
+    if entry is None:
         return []
-    if mid == ATTITUDE_TARGET:
-        q = frames.quat_enu_flu_to_ned_frd(frames.quat_from_euler(ev.phi_d, ev.theta_d,
-                                                                  ev.psi_d))
-        tmax = snap.thrust_max
-        thrust = ev.u / tmax if tmax > 0 else 0.0
-        # body rates are not commanded by this message: ignore them (type_mask bits 0-2)
-        return [M.MAVLink_attitude_target_message(time_boot_ms, 0b00000111, list(q), 0.0, 0.0,
-                                                  0.0, thrust)]
-    if mid == POSITION_TARGET_LOCAL_NED:
-        x, y, z = frames.enu_to_ned(ev.r_d)
-        mask = 0b0000_1111_1111_1000  # position only
-        return [M.MAVLink_position_target_local_ned_message(
-            time_boot_ms, M.MAV_FRAME_LOCAL_NED, mask, x, y, z, 0, 0, 0, 0, 0, 0, 0, 0)]
-    if mid == NAMED_VALUE_FLOAT:
-        return _named_values(snap, ev, time_boot_ms)
-    if mid == DEBUG_FLOAT_ARRAY:
-        row = snap.row
-        if row is None:
-            return []
-        data = list(row) + [0.0] * (58 - len(row))
-        return [M.MAVLink_debug_float_array_message(snap.row_usec, b"maneuver", 1, data)]
-    return []
+    needs, builder = entry
+    if (needs and snap.meas is None) or (needs == "ev" and snap.ev is None):
+        return []
+    return builder(snap, time_boot_ms)
 
 
 def _named_values(snap: Snapshot, ev: Evaluation, time_boot_ms: int) -> list[M.MAVLink_message]:

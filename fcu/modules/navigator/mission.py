@@ -57,35 +57,43 @@ class MissionPlan:
         return self.path.knots
 
 
-def build_plan(items: list[MissionItem], values: dict[str, float]) -> MissionPlan | str:
-    """Turn mission items into a MissionPlan, or return the reason it cannot be flown.
+@dataclass
+class _Items:
+    """What the items say: the waypoints (ENU) with their item seqs, the speed changes (after
+    waypoint index, speed [m/s]) and the cruise speed before the first change."""
 
-    ``values`` are the firmware's parameters (MIS_SPEED, MIS_SPEED_MAX, MIS_BLEND,
-    MIS_END_RAMP, PTH_MIN_DRHO, LIM_TILT, MAN_G).
-    """
-    waypoints: list[tuple[float, float, float]] = []
-    seqs: list[int] = []
-    changes: list[tuple[int, float]] = []
-    cruise = values["MIS_SPEED"]
+    waypoints: list[tuple[float, float, float]]
+    seqs: list[int]
+    changes: list[tuple[int, float]]
+    cruise: float
+
+
+def _waypoint_enu(it: MissionItem, values: dict[str, float]) -> tuple[float, float, float] | str:
+    """The item's waypoint in ENU metres about the home point, or why it cannot be one."""
+    if it.frame in LOCAL_FRAMES:
+        return it.enu()
+    if it.frame in GLOBAL_FRAMES:
+        lat0, lon0 = values["HOME_LAT_E7"] * 1e-7, values["HOME_LON_E7"] * 1e-7
+        return geodetic_to_enu(it.x * 1e-7, it.y * 1e-7, it.z, lat0, lon0,
+                               0.0 if it.frame in RELATIVE_FRAMES else values["HOME_ALT"])
+    return (f"item {it.seq}: frame {it.frame} is not supported (local ENU/NED, "
+            "or global with absolute or relative altitude)")
+
+
+def _read_items(items: list[MissionItem], values: dict[str, float]) -> _Items | str:
     vmax = values["MIS_SPEED_MAX"]
-    lat0, lon0 = values["HOME_LAT_E7"] * 1e-7, values["HOME_LON_E7"] * 1e-7
-    alt0 = values["HOME_ALT"]
+    out = _Items([], [], [], values["MIS_SPEED"])
     for it in items:
         if it.command == NAV_WAYPOINT:
-            if it.frame in LOCAL_FRAMES:
-                e, n, u = it.enu()
-            elif it.frame in GLOBAL_FRAMES:
-                e, n, u = geodetic_to_enu(it.x * 1e-7, it.y * 1e-7, it.z, lat0, lon0,
-                                          0.0 if it.frame in RELATIVE_FRAMES else alt0)
-            else:
-                return (f"item {it.seq}: frame {it.frame} is not supported (local ENU/NED, "
-                        "or global with absolute or relative altitude)")
-            if not all(math.isfinite(c) for c in (e, n, u)):
+            wp = _waypoint_enu(it, values)
+            if isinstance(wp, str):
+                return wp
+            if not all(math.isfinite(c) for c in wp):
                 return f"item {it.seq}: waypoint is not finite"
-            if waypoints and waypoints[-1] == (e, n, u):
+            if out.waypoints and out.waypoints[-1] == wp:
                 return f"item {it.seq}: waypoint repeats the previous one"
-            waypoints.append((e, n, u))
-            seqs.append(it.seq)
+            out.waypoints.append(wp)
+            out.seqs.append(it.seq)
         elif it.command == CHANGE_SPEED:
             v = it.param2
             if it.param1 in (2.0, 3.0) or v == -1.0:  # climb/descent speed, or "no change"
@@ -93,23 +101,20 @@ def build_plan(items: list[MissionItem], values: dict[str, float]) -> MissionPla
             if not math.isfinite(v) or v <= 0.0 or v > vmax:
                 return (f"item {it.seq}: speed {v:g} m/s outside (0, {vmax:g}] "
                         "(MIS_SPEED_MAX)")
-            if waypoints:
-                changes.append((len(waypoints) - 1, v))
+            if out.waypoints:
+                out.changes.append((len(out.waypoints) - 1, v))
             else:
-                cruise = v
+                out.cruise = v
         else:
             return f"item {it.seq}: command {it.command} is not supported (NAV_WAYPOINT, " \
                    "DO_CHANGE_SPEED)"
-    if len(waypoints) < 2:
-        return f"a mission needs at least 2 waypoints, got {len(waypoints)}"
-    if not 0.0 < cruise <= vmax:
-        return f"speed {cruise:g} m/s outside (0, {vmax:g}] (MIS_SPEED_MAX)"
-    try:
-        path = SplinePath(waypoints)
-        speed = MissionSpeed.at_waypoints(path, cruise, changes, blend=values["MIS_BLEND"],
-                                          end_ramp=values["MIS_END_RAMP"])
-    except ValueError as e:
-        return str(e)
+    return out
+
+
+def _flyability(path: SplinePath, its: _Items, values: dict[str, float]) -> str | None:
+    """Why the spline cannot be flown at its speeds (Assumption 1, tilt, thrust), or None."""
+    seqs = its.seqs
+
     def near(rho: float) -> str:  # the mission item of the waypoint closest along the path
         k = min(range(len(seqs)), key=lambda i: abs(path.knots[i] - rho))
         return f"near item {seqs[k]} (waypoint {k}, rho = {rho:.3g} m)"
@@ -121,20 +126,47 @@ def build_plan(items: list[MissionItem], values: dict[str, float]) -> MissionPla
                 f"{near(where)}: the waypoints turn back too sharply")
     # centripetal demand s^2 |r''| / |r'|^2 against the tilt limit g tan(LIM_TILT); |r''| is
     # largest at a knot (it is linear on each segment)
-    smax = max([cruise] + [v for _, v in changes])
+    smax = max([its.cruise] + [v for _, v in its.changes])
     curv = [math.sqrt(sum(c * c for c in path.eval(k)[2])) for k in path.knots]
     worst = max(range(len(curv)), key=curv.__getitem__)
     accel = smax * smax * curv[worst] / (bound * bound)
-    amax = values["MAN_G"] * math.tan(values["LIM_TILT"])
+    g = values["MAN_G"]
+    amax = g * math.tan(values["LIM_TILT"])
     if accel > amax:
         return (f"turns need up to {accel:.3g} m/s^2 of lateral acceleration at "
                 f"{smax:g} m/s {near(path.knots[worst])}, more than g tan(LIM_TILT) = "
                 f"{amax:.3g}: slow down or smooth the path")
     # thrust for that turn with the mass the firmware starts from (1 / MAN_KHAT0)
-    g = values["MAN_G"]
     u = math.sqrt(g * g + accel * accel) / values["MAN_KHAT0"]
     if u > values["LIM_THR_MAX"]:
         return (f"turns need about {u:.3g} N of thrust {near(path.knots[worst])} (mass "
                 f"1/MAN_KHAT0), more than LIM_THR_MAX = {values['LIM_THR_MAX']:g} N: slow down "
                 "or smooth the path")
-    return MissionPlan(path, speed, tuple(seqs), tuple(items))
+    return None
+
+
+def build_plan(items: list[MissionItem], values: dict[str, float]) -> MissionPlan | str:
+    """Turn mission items into a MissionPlan, or return the reason it cannot be flown.
+
+    ``values`` are the firmware's parameters (MIS_SPEED, MIS_SPEED_MAX, MIS_BLEND,
+    MIS_END_RAMP, PTH_MIN_DRHO, LIM_TILT, LIM_THR_MAX, MAN_G, MAN_KHAT0, HOME_*).
+    """
+    its = _read_items(items, values)
+    if isinstance(its, str):
+        return its
+    vmax = values["MIS_SPEED_MAX"]
+    if len(its.waypoints) < 2:
+        return f"a mission needs at least 2 waypoints, got {len(its.waypoints)}"
+    if not 0.0 < its.cruise <= vmax:
+        return f"speed {its.cruise:g} m/s outside (0, {vmax:g}] (MIS_SPEED_MAX)"
+    try:
+        path = SplinePath(its.waypoints)
+        speed = MissionSpeed.at_waypoints(path, its.cruise, its.changes,
+                                          blend=values["MIS_BLEND"],
+                                          end_ramp=values["MIS_END_RAMP"])
+    except ValueError as e:
+        return str(e)
+    problem = _flyability(path, its, values)
+    if problem:
+        return problem
+    return MissionPlan(path, speed, tuple(its.seqs), tuple(items))
