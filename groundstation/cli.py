@@ -6,7 +6,7 @@ only builds the parser and maps errors to exit codes (nothing imports it).
     gcs upload | param | mission | arm | start | land | stop | disarm | record
                                                    a running vehicle (groundstation.commands)
     gcs watch                                      a live view (groundstation.watch)
-    gcs bench                                      performance figures (groundstation.bench)
+    gcs bench                                      performance figures (groundstation.bench_command)
 
 Exit codes (groundstation.errors): 0 success, 2 bad input (the message names what is wrong;
 nothing is written), 1 a run that failed, 130 interrupted.
@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from groundstation import bench, commands, offline, sitl, watch
+from groundstation import bench_command, commands, offline, sitl, watch
 from groundstation.client.vehicle import ClientError
 from groundstation.errors import EXIT_BAD_INPUT, UsageError
 from sim_bridge.scenario import ScenarioError
@@ -38,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     sitl.add_parser(sub)
     commands.add_parsers(sub)
     watch.add_parser(sub)
-    bench.add_parser(sub)
+    bench_command.add_parser(sub)
     return ap
 
 
