@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import secrets
 import select
 import signal
 import sys
@@ -61,12 +62,21 @@ from fcu.modules.logger import Logger
 from fcu.modules.navigator.param_path import table_problem
 from fcu.modules.options import PLANT_TIMEOUT_S, add_failsafe_options
 from fcu.modules.plant_link import NativePlantLink
-from fcu.platform.argtypes import OneLineParser, bounded, hostport, rate_hz, sysid, udp_port
+from fcu.platform.argtypes import (
+    OneLineParser,
+    bounded,
+    hostport,
+    int_range,
+    rate_hz,
+    sysid,
+    udp_port,
+)
 from fcu.platform.scheduling import add_scheduling_options, apply_scheduling
 
 M = mavlink
 DEFAULT_SPIN_US = 200.0  # default --spin-us: real time, polling awake before each tick [us]
 TICK_MARGIN_S = 50e-6  # real time: ground-station decoding stops this long before a tick [s]
+STALL_REPORT_S = 5.0  # after a stall, SYS_STATUS shows the control unhealthy this long [s]
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
                 | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
                 | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
@@ -82,6 +92,8 @@ class LoopStats:
     busy: float = 0.0  # [s] spent handling datagrams since the last housekeeping
     busy_since: float = field(default_factory=time.monotonic)
     load_permille: int = 0
+    stalls: int = 0  # ticks later than a plant timeout: the loop itself stopped
+    stalled_until: float = -math.inf  # [s monotonic] SYS_STATUS shows control unhealthy
 
     def period(self, err_us: float) -> None:
         self.jitter_us.append(err_us)
@@ -112,12 +124,15 @@ class Firmware:
                  gcs_ports: tuple[int, ...] = (14550, 14540), sysid: int = 1,
                  params_file: Path | None = None, log_dir: Path | None = None,
                  plant_timeout: float = PLANT_TIMEOUT_S, gcs_timeout: float = 0.0,
-                 gcs_loss_action: str = "hold", signing_key: bytes | None = None) -> None:
+                 gcs_loss_action: str = "hold", signing_key: bytes | None = None,
+                 uid: int | None = None) -> None:
         self.mode = mode
         self.lockstep = mode == "lockstep"
         self.rate = rate
         self.sysid = sysid
         self.signing = signing_key is not None
+        # this boot's identity in AUTOPILOT_VERSION: a launcher knows the firmware it started
+        self.uid = uid if uid is not None else secrets.randbits(64)
         self.plant_timeout = plant_timeout
         self.gcs_timeout = gcs_timeout  # 0 = off
         self.gcs_loss_action = gcs_loss_action
@@ -132,7 +147,7 @@ class Firmware:
         self.last_row: tuple[float, ...] | None = None
         self.last_row_usec = 0
         self.logger = Logger(log_dir)
-        self.gcs = GroundStations(bind, gcs_ports, sysid, signing_key, greeting=self.heartbeat,
+        self.gcs = GroundStations(bind, gcs_ports, sysid, signing_key, greet=self._greet,
                                   on_heard=self._gcs_heard)
         self.params_file = params_file
         self._boot()
@@ -149,7 +164,7 @@ class Firmware:
         """Read the parameter store and build the core: at start-up and on reboot."""
         self.params = ParamServer(self.params_file, self.sysid, 1, send=self.gcs.send_to,
                                   on_change=self._params_changed, locked=self._param_locked,
-                                  check=table_problem)
+                                  check=self._table_problem, on_store_error=self._store_error)
         for w in self.params.warnings:
             print(f"fcu: {w}", file=sys.stderr)
         self.core = FirmwareCore(self.params.values, self.rate, log_row=self._log_row,
@@ -187,16 +202,43 @@ class Firmware:
         if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return [M.MAVLink_autopilot_version_message(CAPABILITIES, 0x01000000, 0, 0, 0,
                                                         [0] * 8, [0] * 8, [0] * 8, 0, 0,
-                                                        self.sysid)]
+                                                        self.uid)]
         if mid == streams.HEARTBEAT:
             return [self.heartbeat()]
         if mid in streams.STREAMABLE:
             return streams.build(mid, self._snapshot(), self.time_boot_ms())
         return []
 
+    def _greet(self, link: UdpLink, addr: Addr) -> None:
+        """A new ground station: a HEARTBEAT first, then what it must know of the parameter
+        store (entries skipped at load, a save that failed), as PX4 reports a failed import."""
+        link.send(self.heartbeat(), addr)
+        texts = [(t, Severity.WARNING) for t in self.params.load_problems]
+        if self.params.save_error:
+            texts.append((self.params.save_error, Severity.ERROR))
+        for text, severity in texts:
+            for m in self.gcs.statustext_messages(text, severity):
+                link.send(m, addr)
+
     # -- parameters and the log -----------------------------------------------------------
     def _params_changed(self, values: dict[str, float]) -> None:
         self.core.set_params(values)
+
+    def _table_problem(self, values: dict[str, float], changed: str | None) -> str | None:
+        """The parameter server's whole-table check: the path's Assumption 1, and, in flight,
+        that the change does not drop the vehicle."""
+        problem = table_problem(values, changed)
+        core = getattr(self, "core", None)  # None while the store loads at boot
+        if problem is None and core is not None:
+            problem = core.in_flight_problem(values, changed)
+        return problem
+
+    def _store_error(self, reason: str | None) -> None:
+        if reason is None:
+            self.statustext("parameter store: saved again", Severity.NOTICE)
+        else:
+            self.statustext(f"{reason}; the change holds until a reboot, the next change "
+                            "retries the save", Severity.ERROR)
 
     def _param_locked(self, name: str) -> str | None:
         return self.core.param_locked(name)
@@ -220,13 +262,14 @@ class Firmware:
         dropped = self.dropped_total()
         return streams.Snapshot(
             status=core.status(), meas=core.meas, ev=core.ev if core.running else None,
-            st=core.st, thrust_max=core.cfg.limits.thrust_max, plant_alive=self.plant_alive(),
+            st=core.st, thrust_max=core.cfg.limits.thrust_max,
+            plant_alive=self.plant_alive() and time.monotonic() >= self.loop.stalled_until,
             load_permille=self.loop.load_permille, dropped=dropped,
             drop_rate_permyriad=int(10000 * dropped / rx) if rx else 0, missed=fc.missed,
             duplicates=fc.duplicates, resets=fc.resets, overruns=self.loop.overruns,
             sat_count=sum(core.controller.c.saturations.values()), lockstep=self.lockstep,
             jitter_us=self.loop.jitter_window_max, row=self.last_row,
-            row_usec=self.last_row_usec)
+            row_usec=self.last_row_usec, store_ok=self.params.save_error is None)
 
     def stream(self) -> None:
         """Send every telemetry stream that is due on the firmware clock."""
@@ -291,6 +334,14 @@ class Firmware:
             return
         self.plant.send(ActuatorOutputs(fw_usec, wrench, core.armed, core.running, False))
         self._after_step()
+
+    def _stalled(self, late: float, now: float) -> None:
+        """The real-time loop itself stopped for longer than a plant timeout (the process was
+        stopped, or starved): the plant flew on the last output meanwhile."""
+        self.loop.stalls += 1
+        self.loop.stalled_until = now + STALL_REPORT_S
+        self.statustext(f"firmware stalled: its loop ran {late:.2f} s late, the plant flew on "
+                        "the last output meanwhile", Severity.CRITICAL)
 
     def _plant_lost(self) -> None:
         self.core.failsafe_hold()
@@ -407,6 +458,8 @@ class Firmware:
             if late > period:
                 self.loop.overruns += int(late // period)
                 next_tick = now + period
+                if late > self.plant_timeout:
+                    self._stalled(late, now)
             else:
                 next_tick += period
             self.fw_time = now - start
@@ -431,6 +484,8 @@ class Firmware:
             jitter = self.loop.percentiles()
             if jitter:
                 parts.append(jitter)
+            if self.loop.stalls:
+                parts.append(f"stalls {self.loop.stalls}")
         if self.signing:
             parts.append(self.gcs.signing_summary())
         return "; ".join(parts)
@@ -461,6 +516,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="MAVLink 2 signing key file (64 hexadecimal characters): sign what the "
                     "ground-station links send, refuse unsigned parameter writes, commands and "
                     "mission uploads")
+    ap.add_argument("--uid", type=int_range("--uid", 1, 2**64 - 1), default=None, metavar="N",
+                    help="this boot's uid in AUTOPILOT_VERSION (default: random; a launcher "
+                         "passes one to know the vehicle it started)")
     add_scheduling_options(ap)
     ap.add_argument("--spin-us", type=bounded("--spin-us", 0.0, 10000.0, unit="us"),
                     default=DEFAULT_SPIN_US, metavar="US",
@@ -495,7 +553,7 @@ def main(argv: list[str] | None = None) -> int:
         fw = Firmware(args.mode, args.rate, args.plant, args.bind, (args.gcs_port, args.api_port),
                       args.sysid, params_file, args.log_dir, plant_timeout=args.plant_timeout,
                       gcs_timeout=args.gcs_timeout, gcs_loss_action=args.gcs_loss_action,
-                      signing_key=key)
+                      signing_key=key, uid=args.uid)
     except OSError as e:
         print(f"fcu: error: cannot open a port: {e}", file=sys.stderr)
         return 2
@@ -510,7 +568,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     print(f"fcu: sysid {args.sysid}, {args.mode} at {args.rate:g} Hz, {fw.plant.describe()}, "
-          f"gcs {args.bind}:{args.gcs_port}, api {args.bind}:{args.api_port}"
+          f"gcs {args.bind}:{args.gcs_port}, api {args.bind}:{args.api_port}, uid {fw.uid:#x}"
           + (", signing required" if key is not None else "")
           + (f", on CPU {args.cpu}" if args.cpu is not None else "")
           + (f", SCHED_FIFO {args.rt_priority}" if args.rt_priority and not fw.lockstep

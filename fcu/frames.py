@@ -318,15 +318,20 @@ def geodetic_to_enu(lat_deg: float, lon_deg: float, alt_m: float, lat0_deg: floa
 
     A local tangent plane (equirectangular) approximation, as PX4's map_projection uses for
     short ranges: exact at home, about 1e-6 relative error per km. Altitude up = alt - alt0.
+    The longitude difference is wrapped to [-180, 180) degrees, so a point just across the
+    antimeridian from home is near it, not most of the way round the Earth.
     """
     k = math.pi / 180.0 * EARTH_RADIUS_M
     north = (lat_deg - lat0_deg) * k
-    east = (lon_deg - lon0_deg) * k * math.cos(math.radians(lat0_deg))
+    dlon = (lon_deg - lon0_deg + 180.0) % 360.0 - 180.0
+    east = dlon * k * math.cos(math.radians(lat0_deg))
     return (east, north, alt_m - alt0_m)
 
 
 def enu_to_geodetic(e: float, n: float, u: float, lat0_deg: float, lon0_deg: float,
                     alt0_m: float) -> Vec3:
-    """The inverse of ``geodetic_to_enu``: (lat [deg], lon [deg], alt [m])."""
+    """The inverse of ``geodetic_to_enu``: (lat [deg], lon [deg] wrapped to [-180, 180),
+    alt [m])."""
     k = math.pi / 180.0 * EARTH_RADIUS_M
-    return (lat0_deg + n / k, lon0_deg + e / (k * math.cos(math.radians(lat0_deg))), alt0_m + u)
+    lon = lon0_deg + e / (k * math.cos(math.radians(lat0_deg)))
+    return (lat0_deg + n / k, (lon + 180.0) % 360.0 - 180.0, alt0_m + u)

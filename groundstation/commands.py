@@ -37,7 +37,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from fcu.platform.argtypes import positive
+from fcu.platform.argtypes import parse_float, positive
 from fcu.platform.atomic import atomic_copy
 from groundstation.client.vehicle import (
     ClientError,
@@ -70,7 +70,7 @@ def _known_name(name: str) -> str:
 def _parse_value(name: str, text: str) -> float:
     """A command-line value for parameter ``name`` as the vehicle holds it."""
     try:
-        x = float(text)
+        x = parse_float(text)
     except ValueError:
         raise UsageError(f"{name}: value must be a number, got {text!r}") from None
     if not math.isfinite(x):
@@ -91,6 +91,9 @@ def _report_params(res, verb: str, values: Mapping[str, float]) -> int:
     bad = len(res.refused) + len(res.unknown)
     tail = f", {bad} refused" if bad else ""
     print(f"{verb} {res.changed} parameters ({res.unchanged} unchanged{tail})")
+    if res.store_error:
+        print(f"gcs: error: the vehicle took them but {res.store_error}: they are lost at its "
+              "next reboot", file=sys.stderr)
     return 0 if res.ok else 1
 
 
@@ -182,17 +185,23 @@ def cmd_param_get(args: argparse.Namespace) -> int:
 
 
 def cmd_param_set(args: argparse.Namespace) -> int:
-    """``gcs param set NAME VALUE``: prints ``NAME VALUE`` (the echo); 1 if refused."""
+    """``gcs param set NAME VALUE``: prints ``NAME VALUE`` (the echo); 1 if refused, or if
+    the vehicle took the value but could not store it."""
     name = _known_name(args.name)
     value = _parse_value(name, args.value)
     with connect(args) as client:
         ok, echoed, reason = client.param_set(name, value, timeout=per_try(args))
+        store_error = client.store_error
     if not ok:
         print(f"gcs: error: {name} = {format_value(value)} refused: "
               f"{reason or 'no reason given'} ({name} stays {format_value(echoed)})",
               file=sys.stderr)
         return 1
     print(f"{name} {format_value(echoed)}")
+    if store_error:
+        print(f"gcs: error: {name} is {format_value(echoed)} on the vehicle but {store_error}: "
+              "it is lost at the next reboot", file=sys.stderr)
+        return 1
     return 0
 
 

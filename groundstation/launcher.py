@@ -7,7 +7,9 @@ output in a log file, and a shutdown that leaves no process behind (SIGTERM, the
 from __future__ import annotations
 
 import os
+import secrets
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -38,6 +40,41 @@ class Ports:
     def instance(self, i: int) -> Ports:
         """PX4's instance scheme: instance i (system id i + 1) adds i to every port."""
         return Ports(self.plant + i, self.gcs + i, self.api + i)
+
+    def bound(self) -> list[tuple[str, int]]:
+        """The ports this vehicle's processes bind, with the option that names each."""
+        return [("--plant-port", self.plant), ("--gcs-port", self.gcs),
+                ("--api-port", self.api)]
+
+
+def port_in_use(port: int, host: str = "127.0.0.1") -> str | None:
+    """Why UDP ``host:port`` cannot be bound now (another process holds it), or None."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind((host, port))
+    except OSError as e:
+        return e.strerror or str(e)
+    finally:
+        s.close()
+    return None
+
+
+def busy_port(ports: list[Ports]) -> str | None:
+    """The first port of these vehicles that is taken, as one line naming its option, or
+    None: a launcher checks every port before it starts anything."""
+    for i, p in enumerate(ports):
+        for option, port in p.bound():
+            reason = port_in_use(port)
+            if reason:
+                who = f" (vehicle {i + 1})" if len(ports) > 1 else ""
+                return (f"{option} {port}{who} is in use ({reason}): another vehicle or "
+                        "program holds it; stop it or choose other ports")
+    return None
+
+
+def new_uid() -> int:
+    """A boot uid for a firmware a launcher starts (``fcu --uid``): never 0."""
+    return secrets.randbits(64) or 1
 
 
 @dataclass(frozen=True)

@@ -31,9 +31,11 @@ import sys
 import tempfile
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from pymavlink.dialects.v20 import common as M
 
 from fcu.mavlink.signing import load_key
 from fcu.mavlink.text import c_string
@@ -48,8 +50,11 @@ from groundstation.launcher import (
     Cancelled,
     Child,
     Ports,
+    ProcessDied,
     StackOptions,
+    busy_port,
     lockstep_cpu,
+    new_uid,
     spawn,
     stop_children,
     wait_for_vehicle,
@@ -78,6 +83,7 @@ class Flight:
     signing_key_file: Path | None = None
     options: StackOptions | None = None
     cpu: int | None = None  # both processes on this CPU (None: wherever the OS puts them)
+    uid: int = field(default_factory=new_uid)  # the firmware's boot uid (fcu --uid)
 
 
 class Stack:
@@ -103,7 +109,8 @@ class Stack:
         fcu = ["-m", "fcu.app", "--mode", self.mode, "--rate", f"{f.rate:g}", "--plant",
                f"127.0.0.1:{f.ports.plant}", "--gcs-port", str(f.ports.gcs), "--api-port",
                str(f.ports.api), "--sysid", str(f.sysid), "--params",
-               str(self.work / "params.params"), "--log-dir", str(self.work / "logs"), *pin]
+               str(self.work / "params.params"), "--log-dir", str(self.work / "logs"),
+               "--uid", str(f.uid), *pin]
         fcu += opts.fcu_args()
         if f.signing_key_file is not None:
             fcu += ["--signing-key", str(Path(f.signing_key_file).resolve())]
@@ -112,7 +119,19 @@ class Stack:
         self.client = VehicleClient("127.0.0.1", f.ports.gcs, target_system=f.sysid, tlog=tlog,
                                     signing_key=key)
         wait_for_vehicle(self.client, self.alive)
+        self._identify(self.client)
         return self.client
+
+    def _identify(self, client: VehicleClient) -> None:
+        """The vehicle answering must be the firmware this flight started (its boot uid in
+        AUTOPILOT_VERSION), or nothing more is sent to it."""
+        self.alive()
+        got = client.request_message(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION).uid
+        self.alive()
+        if got != self.f.uid:
+            raise ProcessDied(f"the vehicle answering on {client.where} is not the firmware "
+                              f"this command started (uid {got:#x}, expected {self.f.uid:#x}): "
+                              "nothing was sent to it")
 
     @property
     def mode(self) -> str:
@@ -188,7 +207,7 @@ def fly(f: Flight, progress: Any = None, cancel: threading.Event | None = None) 
         stack = Stack(f, Path(work), cancel)
         try:
             client = stack.start(tlog)
-            res, _ = upload_scenario(client, f.sc)
+            res, _ = upload_scenario(client, f.sc, alive=stack.alive)
             if not res.ok:
                 raise ClientError("upload refused: " + res.refusals())
             client.set_message_interval(MSG_DEBUG_FLOAT_ARRAY, 20000)
@@ -310,6 +329,9 @@ def cmd_sitl(args: argparse.Namespace) -> int:
                       None if args.realtime or args.no_pin else lockstep_cpu(i))
                for i in range(n)]
     names = [f"{sc.name} #{f.sysid}" if n > 1 else sc.name for f in flights]
+    busy = busy_port([f.ports for f in flights])
+    if busy:  # nothing starts, nothing is sent: never a vehicle this command did not start
+        raise UsageError(busy)
     make_out_dir(rs.out)
     results, errors, total = _fly_all(flights, names)
     failed = {k: v for k, v in errors.items() if v != "cancelled"}

@@ -200,6 +200,44 @@ def parse_entries(text: str, source: str = "<string>") -> list[ParamEntry]:
     return out
 
 
+def read_store(path: Path | str) -> tuple[list[ParamEntry], list[str]]:
+    """Every sound parameter line of a ``.params`` file, and one problem (``path:line:
+    reason``) per line that is not: a malformed line costs that line only. Raises OSError if
+    the file cannot be read."""
+    entries: list[ParamEntry] = []
+    problems: list[str] = []
+    for lineno, raw in enumerate(Path(path).read_bytes().split(b"\n"), start=1):
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            problems.append(f"{path}:{lineno}: not UTF-8 text")
+            continue
+        line = text.strip()
+        if not line or line.startswith("#"):
+            continue
+        try:
+            sysid, compid, name, value, ptype = _parse_line(text.rstrip("\r"))
+        except ValueError as e:
+            problems.append(f"{path}:{lineno}: {e}")
+            continue
+        entries.append(ParamEntry(sysid, compid, name, value, ptype, lineno))
+    return entries, problems
+
+
+def keep_aside(path: Path, now: float | None = None) -> Path:
+    """Copy ``path`` to ``path.bad-<UTC time>`` (atomically, never over an earlier copy) and
+    return the copy's path: what a store keeps of a file it could not read whole, before
+    anything overwrites it."""
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(time.time() if now is None else now))
+    dest = path.with_name(f"{path.name}.bad-{stamp}")
+    n = 1
+    while dest.exists():
+        n += 1
+        dest = path.with_name(f"{path.name}.bad-{stamp}-{n}")
+    atomic_write_bytes(dest, path.read_bytes())
+    return dest
+
+
 def read_entries(path: Path | str) -> list[ParamEntry]:
     """Read every parameter line of a ``.params`` file (with ids, types and line numbers).
     Raises OSError if it cannot be read, ValueError on a malformed line."""

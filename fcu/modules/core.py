@@ -36,6 +36,9 @@ Notify = Callable[..., None]  # notify(text, severity=Severity.WARNING)
 GCS_LOSS_ACTIONS = ("continue", "hold", "land")
 #: Parameters the flying maneuver is built from: they cannot change while it runs.
 LOCKED_IN_FLIGHT = ("PTH_", "SPD_", "MIS_", "MAN_RHO0", "MAN_KHAT0")
+#: Guards checked against the flight when they change while it runs (in_flight_problem).
+FLIGHT_GUARDS = frozenset({"LIM_THR_MAX", "LIM_THR_MIN", "LIM_KHAT_MIN", "LIM_KHAT_MAX",
+                           "LIM_TILT", "LIM_FZ_MIN", "MAN_G"})
 
 
 class FirmwareCore:
@@ -127,6 +130,30 @@ class FirmwareCore:
         if self.running and name.startswith(LOCKED_IN_FLIGHT):
             return f"{name} cannot change while the maneuver runs"
         return None
+
+    def in_flight_problem(self, values: Mapping[str, float], changed: str | None) -> str | None:
+        """Why the parameter set ``values`` (``changed`` just changed) would drop the flying
+        vehicle, or None: with the current estimate m_hat = 1/k_hat, the thrust must still
+        hold its weight (LIM_THR_MIN below, LIM_THR_MAX above g m_hat), k_hat must stay within
+        its new bounds, and the path being flown must stay flyable (navigator)."""
+        if not self.running or changed not in FLIGHT_GUARDS:
+            return None
+        k_hat = self.controller.st.k_hat
+        m_hat = 1.0 / k_hat
+        hover = values["MAN_G"] * m_hat
+        at = f"at the estimated mass m_hat = {m_hat:.3g} kg, refused in flight"
+        if values["LIM_THR_MAX"] < hover:
+            return (f"{changed}: LIM_THR_MAX = {values['LIM_THR_MAX']:g} N is below the "
+                    f"{hover:.3g} N that holds the vehicle's weight {at}")
+        if values["LIM_THR_MIN"] > hover:
+            return (f"{changed}: LIM_THR_MIN = {values['LIM_THR_MIN']:g} N is above the "
+                    f"{hover:.3g} N that holds the vehicle's weight {at}")
+        if not values["LIM_KHAT_MIN"] <= k_hat <= values["LIM_KHAT_MAX"]:
+            return (f"{changed}: [LIM_KHAT_MIN, LIM_KHAT_MAX] = [{values['LIM_KHAT_MIN']:g}, "
+                    f"{values['LIM_KHAT_MAX']:g}] leaves out the current k_hat = {k_hat:.3g} "
+                    "1/kg, refused in flight")
+        problem = self.navigator.flight_problem(values, m_hat)
+        return f"{changed}: {problem} ({at})" if problem else None
 
     def set_mission(self, plan: MissionPlan | None) -> None:
         """Fly ``plan`` (None: the PTH_ path) from the next start on."""

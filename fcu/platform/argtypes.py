@@ -6,7 +6,21 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 from collections.abc import Callable
+
+_NUMBER = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?|[+-]?(nan|inf|infinity)",
+                     re.IGNORECASE)
+
+
+def parse_float(text: str) -> float:
+    """A decimal number as people type it (``2``, ``-0.5``, ``1e-3``, ``nan``, ``inf``);
+    ValueError for anything else, including what Python's float() also takes: underscores
+    (``1_0``), inner spaces, hexadecimal."""
+    t = text.strip()
+    if not _NUMBER.fullmatch(t):
+        raise ValueError(f"not a number: {text!r}")
+    return float(t)
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -29,7 +43,7 @@ def number(name: str, lo: float = -math.inf, lo_open: bool = False) -> Callable[
     """A finite float >= lo (> lo with ``lo_open``); ``name`` is the option, for the message."""
     def parse(text: str) -> float:
         try:
-            x = float(text)
+            x = parse_float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
         if not math.isfinite(x) or x < lo or (lo_open and x == lo):
@@ -55,10 +69,10 @@ def nonnegative(name: str) -> Callable[[str], float]:
 def int_range(name: str, lo: int, hi: int) -> Callable[[str], int]:
     """An integer within [lo, hi]."""
     def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        t = text.strip()
+        if not re.fullmatch(r"[+-]?\d+", t):
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}")
+        v = int(t)
         if not lo <= v <= hi:
             raise argparse.ArgumentTypeError(f"{name} must be within [{lo}, {hi}], got {v}")
         return v
@@ -71,7 +85,7 @@ def bounded(name: str, lo: float, hi: float, lo_open: bool = False,
     """A finite float within [lo, hi] ((lo, hi] with ``lo_open``); ``unit`` is for the message."""
     def parse(text: str) -> float:
         try:
-            x = float(text)
+            x = parse_float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
         if not (math.isfinite(x) and lo <= x <= hi) or (lo_open and x == lo):
@@ -97,10 +111,10 @@ def probability(name: str) -> Callable[[str], float]:
 def cpu(name: str) -> Callable[[str], int]:
     """A CPU this process may run on (``os.sched_getaffinity``), for pinning with --cpu."""
     def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        t = text.strip()
+        if not re.fullmatch(r"[+-]?\d+", t):
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}")
+        v = int(t)
         allowed = sorted(os.sched_getaffinity(0))
         if v not in allowed:
             raise argparse.ArgumentTypeError(

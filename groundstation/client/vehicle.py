@@ -60,6 +60,8 @@ STATUSTEXT_LEN = 50
 PARAM_LIST_QUIET = 0.25  # [s] without a new PARAM_VALUE before missing indices are re-requested
 PARAM_READ_BATCH = 20  # PARAM_REQUEST_READs sent per re-request round
 REASON_LINGER = 0.3  # [s] to wait for the STATUSTEXT that follows a refusal
+#: how the firmware says it could not store an accepted change (sent before the echo)
+STORE_ERROR = "parameter store: could not save"
 
 MAV_PARAM_TYPE_INT32 = 6
 MAV_PARAM_TYPE_REAL32 = 9
@@ -141,6 +143,7 @@ class VehicleClient:
         self.last_heartbeat: Message | None = None
         self.last_heartbeat_time = -math.inf  # time.monotonic() of the target's last HEARTBEAT
         self.last_reason: str | None = None  # STATUSTEXT(s) seen by the last command()
+        self.store_error: str | None = None  # the vehicle could not store the last set
         self.rx_count = 0  # messages received from the target
         self._pending: deque[Message] = deque(maxlen=PENDING_MAX)
         self._chunks: dict[tuple[int, int, int], tuple[float, dict[int, str]]] = {}
@@ -252,6 +255,15 @@ class VehicleClient:
             self._pending.extend(got)
             if time.monotonic() >= deadline:
                 return None
+
+    def _take_pending(self, match: Callable[[Message], bool]) -> Message | None:
+        """The first already received message that ``match``es, taken out of the pending ones
+        (it came with an earlier answer, e.g. right behind a COMMAND_ACK)."""
+        for i, msg in enumerate(self._pending):
+            if match(msg):
+                del self._pending[i]
+                return msg
+        return None
 
     def _take_texts(self) -> list[str]:
         texts, self._new_texts = self._new_texts, []
@@ -378,6 +390,7 @@ class VehicleClient:
                 return False, math.nan, f"unknown parameter {name}"
             got = decode_param_value(echo.param_value, echo.param_type)
             accepted = got == want and not (isinstance(got, float) and math.isnan(got))
+            self.store_error = next((t for t in texts if t.startswith(STORE_ERROR)), None)
             if not accepted:  # the reason follows the echo
                 deadline = time.monotonic() + REASON_LINGER
                 while not texts and time.monotonic() < deadline:
@@ -438,6 +451,22 @@ class VehicleClient:
         """MAV_CMD_MISSION_START: start the maneuver; the MAV_RESULT."""
         return self.command(M.MAV_CMD_MISSION_START, 0.0, 0.0, timeout=timeout,
                             retries=retries)
+
+    def request_message(self, msg_id: int, timeout: float = 1.0, retries: int = 3) -> Message:
+        """MAV_CMD_REQUEST_MESSAGE: the message the vehicle sends in answer; ClientError if it
+        refuses or none comes."""
+        for _ in range(max(1, retries)):
+            result = self.command(M.MAV_CMD_REQUEST_MESSAGE, float(msg_id), timeout=timeout,
+                                  retries=1)
+            if result != M.MAV_RESULT_ACCEPTED:
+                raise ClientError(f"the vehicle at {self.where} refused to send message "
+                                  f"{msg_id}: {result_name(result)}")
+            msg = self._take_pending(lambda m: m.get_msgId() == msg_id) or self._wait_for(
+                lambda m: m.get_msgId() == msg_id, timeout)
+            if msg is not None:
+                return msg
+        raise ClientError(f"no message {msg_id} from system {self.target_system} at "
+                          f"{self.where} after {max(1, retries)} requests")
 
     def set_message_interval(self, msg_id: int, interval_us: float, timeout: float = 1.0,
                              retries: int = 3) -> int:

@@ -44,12 +44,12 @@ class GroundStations:
 
     def __init__(self, bind: str, ports: tuple[int, ...], sysid: int,
                  signing_key: bytes | None = None,
-                 greeting: Callable[[], M.MAVLink_message] | None = None,
+                 greet: Callable[[UdpLink, Addr], None] | None = None,
                  on_heard: Callable[[float], None] | None = None) -> None:
         self.links = [GcsLink(UdpLink(bind=(bind, p), sysid=sysid, compid=1,
                                       signing_key=signing_key)) for p in ports]
         self.signing = signing_key is not None
-        self.greeting = greeting  # the HEARTBEAT a new peer gets first
+        self.greet = greet  # what a new peer gets first (a HEARTBEAT, pending notices)
         self.on_heard = on_heard  # called with the time a ground station proved the link
         self._addr_link: dict[Addr, GcsLink] = {}
         self._text_id = 0
@@ -68,9 +68,14 @@ class GroundStations:
     def statustext(self, text: str, severity: int = Severity.WARNING) -> None:
         """Send a STATUSTEXT to every ground station (and echo it on stderr)."""
         print(f"fcu: {text}", file=sys.stderr)
-        self._text_id = self._text_id % 65535 + 1
-        for msg in statustext_messages(int(severity), text, self._text_id):
+        for msg in self.statustext_messages(text, severity):
             self.broadcast(msg)
+
+    def statustext_messages(self, text: str, severity: int = Severity.WARNING
+                            ) -> list[M.MAVLink_message]:
+        """The STATUSTEXT chunks of ``text`` with the next chunk id."""
+        self._text_id = self._text_id % 65535 + 1
+        return statustext_messages(int(severity), text, self._text_id)
 
     def forget_silent_peers(self, now: float) -> None:
         for g in self.links:
@@ -101,8 +106,8 @@ class GroundStations:
                 self.on_heard(now)  # with signing, only a signed message proves the link
             while link.new_peers:  # greet a new ground station before answering it
                 addr = link.new_peers.pop()
-                if self.greeting is not None:
-                    link.send(self.greeting(), addr)
+                if self.greet is not None:
+                    self.greet(link, addr)
             while link.notices:  # the first refusal of each kind by signing on this link
                 self.statustext(link.notices.pop(0))
             for msg, addr in msgs:

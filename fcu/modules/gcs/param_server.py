@@ -34,7 +34,9 @@ from fcu import params as P
 from fcu.mavlink.params_file import (
     MAV_PARAM_TYPE_INT32,
     MAV_PARAM_TYPE_REAL32,
-    read_entries,
+    ParamEntry,
+    keep_aside,
+    read_store,
     write_params,
 )
 from fcu.mavlink.text import (
@@ -68,7 +70,11 @@ class ParamServer:
     parameter (e.g. the path while a maneuver is flying). ``check``: optional whole-table check
     beyond the ranges, ``(values, changed name or None) -> reason | None`` (the firmware passes
     fcu.modules.navigator.param_path.table_problem, the path's Assumption 1).
-    ``warnings``: what went wrong loading or saving the store (strings, newest last).
+    ``warnings``: what went wrong loading or saving the store (strings, newest last);
+    ``load_problems``: the bad entries found at load (the sound ones are kept; a store with
+    bad entries is first copied to ``FILE.bad-<time>``). ``on_store_error(reason or None)``:
+    called when a save fails (with the reason, before the PARAM_VALUE echo is sent) and when
+    a later save succeeds again (None).
     """
 
     def __init__(self, store_path: Path | str | None, sysid: int, compid: int = 1,
@@ -76,8 +82,8 @@ class ParamServer:
                  on_change: Callable[[dict[str, float]], None] | None = None,
                  burst: int = 10, interval: float = 0.002,
                  locked: Callable[[str], str | None] | None = None,
-                 check: Callable[[dict[str, float], str | None], str | None] | None = None
-                 ) -> None:
+                 check: Callable[[dict[str, float], str | None], str | None] | None = None,
+                 on_store_error: Callable[[str | None], None] | None = None) -> None:
         if send is None:
             raise TypeError("ParamServer needs a send(msg, addr) callable")
         self.store_path = Path(store_path) if store_path is not None else None
@@ -90,6 +96,10 @@ class ParamServer:
         self.locked = locked
         self.check = check
         self.warnings: list[str] = []
+        #: what went wrong reading the store, reported at start-up and to each new peer
+        self.load_problems: list[str] = []
+        self.save_error: str | None = None  # why the last save failed (None: saved)
+        self.on_store_error = on_store_error
         self._index = {p.name: i for i, p in enumerate(P.PARAMS)}
         self._values: dict[str, float] = {p.name: self._wire_value(p, p.default)
                                           for p in P.PARAMS}
@@ -188,58 +198,86 @@ class ParamServer:
         if reason:
             return reason if reason.startswith(p.name) else f"{p.name}: {reason}"
         self._values = new
-        self._save()
+        failed_before = self.save_error is not None
+        error = self._save()
+        if self.on_store_error is not None and (error is not None or failed_before):
+            self.on_store_error(error)
         if self.on_change is not None:
             self.on_change(dict(new))
         return None
 
     # -- store ---------------------------------------------------------------------------
     def _load(self) -> None:
+        """Read the store entry by entry: sound entries are kept, every bad one is reported
+        (``load_problems``), and a store with problems is kept aside (``FILE.bad-<time>``)
+        before any save can overwrite it."""
         path = self.store_path
         if path is None or not path.exists():
             return
         try:
-            entries = read_entries(path)
-        except (OSError, ValueError) as e:
-            self.warnings.append(f"parameter store unreadable, using defaults: {e}")
+            entries, problems = read_store(path)
+        except OSError as e:
+            self._store_problem(f"parameter store {path} unreadable, using defaults: "
+                                f"{e.strerror or e}")
             return
         values = dict(self._values)
         for e in entries:
-            p = P.BY_NAME.get(e.name)
-            where = f"{path}:{e.line}"
-            if p is None:
-                self.warnings.append(f"{where}: unknown parameter {e.name} skipped")
-                continue
-            want = MAV_PARAM_TYPE_INT32 if p.kind == "i" else MAV_PARAM_TYPE_REAL32
-            if e.type != want:
-                self.warnings.append(f"{where}: {e.name} has type {_type_name(e.type)}, "
-                                     f"expected {_type_name(want)}; skipped")
-                continue
-            v = self._wire_value(p, e.value)
-            if p.kind == "f" and not math.isfinite(v):
-                self.warnings.append(f"{where}: {e.name}={e.value!r} does not fit a float32; "
-                                     "skipped")
-                continue
-            reason = self._refusal(p, v)
+            reason = self._entry_problem(e)
             if reason:
-                self.warnings.append(f"{where}: {reason}; skipped")
-                continue
-            values[p.name] = v
+                problems.append(f"{path}:{e.line}: {reason}; skipped")
+            else:
+                values[e.name] = self._wire_value(P.BY_NAME[e.name], e.value)
         reason = self._table_problem(values, None)
         if reason:
-            self.warnings.append(f"{path}: stored parameters rejected as a whole, using "
-                                 f"defaults: {reason}")
-            return
+            problems.append(f"{path}: the stored values are not a valid table ({reason}); "
+                            "using defaults")
+            values = dict(self._values)
         self._values = values
+        if problems:
+            self._report_load(path, problems)
 
-    def _save(self) -> None:
+    def _entry_problem(self, e: ParamEntry) -> str | None:
+        p = P.BY_NAME.get(e.name)
+        if p is None:
+            return f"unknown parameter {e.name}"
+        want = MAV_PARAM_TYPE_INT32 if p.kind == "i" else MAV_PARAM_TYPE_REAL32
+        if e.type != want:
+            return f"{e.name} has type {_type_name(e.type)}, expected {_type_name(want)}"
+        v = self._wire_value(p, e.value)
+        if p.kind == "f" and not math.isfinite(v):
+            return f"{e.name}={e.value!r} does not fit a float32"
+        return self._refusal(p, v)
+
+    def _report_load(self, path: Path, problems: list[str]) -> None:
+        self.warnings.extend(problems)
+        try:
+            aside = f"; the file is kept as {keep_aside(path).name}"
+        except OSError as e:
+            aside = f"; could not keep a copy of it: {e.strerror or e}"
+        n = len(problems)
+        self._store_problem(f"parameter store {path.name}: {n} bad entr{'y' if n == 1 else 'ies'}"
+                            f" skipped, the sound ones kept{aside}")
+        self.load_problems += problems[:3]
+
+    def _store_problem(self, text: str) -> None:
+        self.warnings.append(text)
+        self.load_problems.append(text)
+
+    def _save(self) -> str | None:
+        """Write the store; the reason it failed (also in ``save_error``), or None. A failed
+        save is tried again at the next change."""
         if self.store_path is None:
-            return
+            return None
         try:
             self.store_path.parent.mkdir(parents=True, exist_ok=True)
             write_params(self.store_path, self._values, self.sysid, self.compid)
         except (OSError, ValueError) as e:
-            self.warnings.append(f"could not save parameters to {self.store_path}: {e}")
+            reason = getattr(e, "strerror", None) or str(e)
+            self.save_error = f"parameter store: could not save {self.store_path}: {reason}"
+            self.warnings.append(self.save_error)
+            return self.save_error
+        self.save_error = None
+        return None
 
     # -- MAVLink -------------------------------------------------------------------------
     def _for_us(self, msg: Any) -> bool:

@@ -49,6 +49,7 @@ DEFAULT_INTERVALS: dict[int, float] = {
     DEBUG_FLOAT_ARRAY: 0.0,
 }
 STREAMABLE = set(DEFAULT_INTERVALS) | {HEARTBEAT}
+MIN_INTERVAL_S = 0.001  # no stream runs faster than 1 kHz, whatever a client asks
 
 class StreamSchedule:
     """Per-link message intervals and due times on the firmware clock [s]."""
@@ -59,7 +60,8 @@ class StreamSchedule:
         self.next_wall: dict[int, float] = {mid: 0.0 for mid in self.interval}
 
     def set_interval(self, msg_id: int, interval_us: float) -> bool:
-        """Apply MAV_CMD_SET_MESSAGE_INTERVAL; False if the message cannot be streamed."""
+        """Apply MAV_CMD_SET_MESSAGE_INTERVAL; False if the message cannot be streamed. An
+        interval below MIN_INTERVAL_S is raised to it (PX4 likewise caps a stream's rate)."""
         if msg_id not in STREAMABLE or msg_id == HEARTBEAT:
             return False
         if interval_us == 0:
@@ -67,7 +69,7 @@ class StreamSchedule:
         elif interval_us < 0:
             self.interval[msg_id] = 0.0
         else:
-            self.interval[msg_id] = interval_us / 1e6
+            self.interval[msg_id] = max(MIN_INTERVAL_S, interval_us / 1e6)
         self.next_due[msg_id] = 0.0
         self.next_wall[msg_id] = 0.0
         return True
@@ -121,6 +123,7 @@ class Snapshot:
     jitter_us: float  # real time: the largest period error since the last report [us]
     row: tuple[float, ...] | None  # the latest telemetry row
     row_usec: int
+    store_ok: bool = True  # the parameter store saves (SYS_STATUS LOGGING health)
 
 
 def heartbeat(status: VehicleStatus) -> M.MAVLink_heartbeat_message:
@@ -138,11 +141,13 @@ def heartbeat(status: VehicleStatus) -> M.MAVLink_heartbeat_message:
 
 
 def _sys_status(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
-    sensors = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    control = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
                | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
                | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
                | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL)
-    health = sensors if snap.plant_alive else 0
+    sensors = control | M.MAV_SYS_STATUS_LOGGING  # LOGGING: the parameter store and the log
+    health = (control if snap.plant_alive else 0) | (
+        M.MAV_SYS_STATUS_LOGGING if snap.store_ok else 0)
     return [M.MAVLink_sys_status_message(
         onboard_control_sensors_present=sensors, onboard_control_sensors_enabled=sensors,
         onboard_control_sensors_health=health, load=min(1000, snap.load_permille),

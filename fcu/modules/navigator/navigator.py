@@ -22,8 +22,8 @@ from collections.abc import Mapping
 from fcu.reference.profiles import Descent, SpeedScale
 from fcu.reference.reference import PathReference
 
-from .mission import MissionPlan
-from .param_path import param_reference, path_verdict, yaw_from_params
+from .mission import MissionPlan, build_plan
+from .param_path import param_reference, path_flyability, path_verdict, yaw_from_params
 
 LAND_TOUCH_M = 0.02  # a landing has touched down within this of LND_ALT [m]
 
@@ -70,6 +70,15 @@ class Navigator:
         if self._verdict is None or self._verdict[0] != key:
             self._verdict = (key, path_verdict(self.values))
         return self._verdict[1]
+
+    def flight_problem(self, values: Mapping[str, float], mass: float) -> str | None:
+        """Why the path being flown would not be flyable with the guards of ``values`` and a
+        vehicle of ``mass`` [kg] (the estimate in flight), or None."""
+        check = {**values, "MAN_KHAT0": 1.0 / mass}
+        if self.flying is not None:
+            plan = build_plan(list(self.flying.items), check)
+            return plan if isinstance(plan, str) else None
+        return path_flyability(check)
 
     def start_problem(self) -> str | None:
         """Why the next start cannot fly its path, or None. A mission was checked at upload;
