@@ -285,7 +285,7 @@ class Firmware:
                 snap = self._snapshot()
             for mid in due:
                 for m in streams.build(mid, snap, self.time_boot_ms()):
-                    g.link.send_to_peers(m)
+                    g.stream(m, wall)
         if snap is not None and not self.lockstep:
             self.loop.jitter_window_max = 0.0  # reported: a new window starts
 

@@ -99,7 +99,7 @@ def rk4_step(s: VehicleState, u: float, tau: tuple[float, float, float], P: Plan
 
     The textbook stages ``x + (0.5 h) k`` and ``x + (h / 6)(k1 + 2 k2 + 2 k3 + k4)``, with the
     same floating-point operations in the same order (bit-identical to the plain form,
-    tests/test_plant.py); list comprehensions only because they are faster than generators.
+    tests/unit/test_plant.py); list comprehensions only because they are faster than generators.
     """
     h = dt / substeps
     hh = 0.5 * h

@@ -16,7 +16,7 @@ sampled signals are held over the step (zero-order hold), so it is advanced exac
 This is unconditionally stable for any kappa dt (the filters are the stiffest part), costs one
 exp per equation, and is exact when the inputs really are constant. The closed loop is first
 order in dt against the continuous reference anyway, because u and tau are held between samples;
-tests/integration/test_convergence.py measures that order.
+tests/unit/test_convergence.py measures that order.
 
 Frames: world ENU, body FLU, SI units, radians.
 """

@@ -70,7 +70,6 @@ class LinkStats:
     rejected_unsigned: int = 0
     rejected_bad_signature: int = 0
     rejected_replay: int = 0
-    peers_refused: int = 0  # messages from senders beyond max_peers (answered, not streamed to)
 
     def drop(self, reason: str) -> None:
         self.rx_dropped += 1
@@ -98,16 +97,14 @@ class UdpLink:
     ``peers``). ``sysid``/``compid`` are this end's MAVLink identity. ``signing_key``: the 32-byte
     secret to sign with and to require on the ``protected`` message types (None: no signing);
     ``unsigned_commands``: the COMMAND_LONG/COMMAND_INT commands accepted unsigned all the same;
-    ``link_id``: the signature's link id of what this end sends. ``max_peers``: how many peers
-    ``send_to_peers`` reaches; a sender beyond them is still answered (``last_peer``), but
-    not streamed to, so a crowd of senders cannot multiply a link's telemetry.
+    ``link_id``: the signature's link id of what this end sends.
     """
 
     def __init__(self, bind: Addr = ("127.0.0.1", 0), remote: Addr | None = None,
                  sysid: int = 1, compid: int = 1, rcvbuf: int = 4 << 20,
                  signing_key: bytes | None = None, protected: frozenset[str] = sig.PROTECTED,
                  unsigned_commands: frozenset[int] = sig.UNSIGNED_COMMANDS,
-                 link_id: int = 0, max_peers: int = 16) -> None:
+                 link_id: int = 0) -> None:
         if signing_key is not None and len(signing_key) != sig.KEY_BYTES:
             raise ValueError(f"a signing key has {sig.KEY_BYTES} bytes")
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -133,7 +130,6 @@ class UdpLink:
             sig.setup(self.mav, self._rx, signing_key, link_id)
         self.stats = LinkStats()
         self.peers: dict[Addr, float] = {}  # peer address -> time of its last valid message
-        self.max_peers = max_peers  # beyond this, new senders are answered but not streamed to
         self.new_peers: list[Addr] = []  # peers heard for the first time, for the owner to greet
         self.last_peer: Addr | None = None
 
@@ -288,11 +284,6 @@ class UdpLink:
         """Book ``messages`` valid messages from ``addr`` at ``now``: peers, last peer, counts
         (what :meth:`recv` does for every datagram that decoded; the lean path calls it)."""
         if addr not in self.peers:
-            if len(self.peers) >= self.max_peers:  # answered, but not streamed to
-                self.stats.peers_refused += 1
-                self.last_peer = addr
-                self.stats.rx_messages += messages
-                return
             self.new_peers.append(addr)
         self.peers[addr] = now
         self.last_peer = addr

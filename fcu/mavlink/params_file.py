@@ -218,7 +218,8 @@ def read_store(path: Path | str) -> tuple[list[ParamEntry], list[str]]:
         try:
             sysid, compid, name, value, ptype = _parse_line(text.rstrip("\r"))
         except ValueError as e:
-            problems.append(f"{path}:{lineno}: {e}")
+            shown = line if len(line) <= 40 else line[:37] + "..."
+            problems.append(f"{path}:{lineno}: {e}: {shown!r}")
             continue
         entries.append(ParamEntry(sysid, compid, name, value, ptype, lineno))
     return entries, problems

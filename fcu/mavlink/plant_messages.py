@@ -32,7 +32,7 @@ Two codecs, one contract. The pymavlink message builders and readers (``odometry
 path; the lean codec (``encode_odometry``/``decode_odometry``, ``encode_actuators``/
 ``decode_actuators``) is the lockstep hot path: struct packing of the same payload layout
 (pymavlink's own ``unpacker``), framing and CRC in fcu.mavlink.link, no message objects. It
-produces the same bytes and the same decoded values as pymavlink (tests/test_wire.py holds
+produces the same bytes and the same decoded values as pymavlink (tests/unit/test_wire.py holds
 this over random states); a datagram it does not recognise (signed, several frames, another
 message, garbage) goes to the full parser, which counts what it drops.
 """
@@ -68,7 +68,7 @@ _ZERO12 = (0.0,) * 12
 # ODOMETRY as the lean path packs and reads it: the 14 leading fields (time_usec, x, y, z,
 # q[4], vx, vy, vz, rollspeed, pitchspeed, yawspeed), then the 42 covariance floats and the
 # five byte fields; offsets from the full layout, so a pymavlink upgrade that moved a field
-# would fail tests/test_wire.py rather than mis-read the wire.
+# would fail tests/unit/test_wire.py rather than mis-read the wire.
 _ODO_HEAD = struct.Struct("<Q13f")
 _ODO_FRAME_AT = _ODO_HEAD.size + 42 * 4  # frame_id, then child_frame_id
 _LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED

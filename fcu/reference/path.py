@@ -108,7 +108,7 @@ def second_derivative_bound(path: Path) -> float:
 
 def axis_derivatives_array(axis: Axis, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """d/drho and d2/drho2 of one axis on an array of rho: ``axis_eval``'s formulas in numpy,
-    for the checks that sample a path densely (tests/test_path_profiles.py holds the two
+    for the checks that sample a path densely (tests/unit/test_path_profiles.py holds the two
     together)."""
     d1 = np.zeros_like(rho)
     d2 = np.zeros_like(rho)

@@ -1,13 +1,14 @@
 """gcs bench: the figures have the issue's exact JSON shape, measured on the real stack with
-tiny run lengths; the scaling report's tables and plot are written from measured points."""
+tiny run lengths; the scaling report's tables and plot are written from measured points. The
+command line's bad option: tests/integration/test_bench.py; the CPU time reading:
+tests/unit/test_bench.py."""
 
 from __future__ import annotations
 
 import json
-import os
+import math
 
 from groundstation import bench, scaling
-from tests.conftest import run_gcs
 
 
 def test_bench_json_has_exactly_the_issue_keys(tmp_path):
@@ -18,19 +19,22 @@ def test_bench_json_has_exactly_the_issue_keys(tmp_path):
                         "realtime_jitter_us"}
     assert set(doc["control_step_us"]) == {"median", "p99"}
     assert set(doc["realtime_jitter_us"]) == {"250", "500", "1000"}
-    for j in doc["realtime_jitter_us"].values():
+    for rate, j in doc["realtime_jitter_us"].items():
         assert set(j) == {"p50", "p99", "max", "overruns"}
-        assert all(isinstance(v, (int, float)) and v >= 0 for v in j.values())
+        assert all(isinstance(v, (int, float)) and math.isfinite(v) for v in j.values())
+        # the JSON holds the figures of that rate's run (which ran control steps), each in its
+        # place: the exit line's p50 <= p99 <= max are of one sorted list
+        rt = detail[f"rt{rate}"]
+        assert j == {k: rt[k] for k in j} and rt["steps"] > 0, (j, rt)
+        assert j["p50"] <= j["p99"] <= j["max"], j
+        # the median tick comes within one period of the one before: only a loop that does not
+        # keep its rate is further off
+        assert j["p50"] < 1e6 / int(rate), (rate, j)
     assert 0 < doc["lockstep_vs_pingpong"] < 1  # the stack cannot beat a bare round trip
     assert doc["sitl_rtf"] > 0 and doc["lockstep_steps_per_s"] > 0
     assert abs(doc["lockstep_steps_per_s"] / 500.0 - doc["sitl_rtf"]) < 1e-6 * doc["sitl_rtf"]
     assert 0.0 < detail["rt500"]["cpu"] < 2.0  # the firmware's share of a CPU while flying
     json.dumps(doc)  # plain numbers only
-
-
-def test_bench_bad_option_is_one_clear_error():
-    r = run_gcs("bench", "--no-such-option")
-    assert r.returncode == 2 and "--no-such-option" in r.stderr
 
 
 def test_scaling_report_from_measured_points(tmp_path):
@@ -44,9 +48,3 @@ def test_scaling_report_from_measured_points(tmp_path):
     assert "| 250 |" in md and "| 2 |" in md and "gcs bench --scaling --out X" in md
     scaling._plot(rates, vehicles, tmp_path / "s.png")
     assert (tmp_path / "s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-
-
-def test_cpu_seconds_of_this_process_grow():
-    a = bench._cpu_seconds(os.getpid())
-    sum(i * i for i in range(300000))
-    assert bench._cpu_seconds(os.getpid()) > a

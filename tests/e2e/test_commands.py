@@ -10,9 +10,8 @@ from pymavlink.dialects.v20 import common as M
 
 from fcu.mavlink.params_file import read_params, write_params
 from groundstation.client.vehicle import VehicleClient, f32
-from tests.stack import flying_stack
+from tests.harness.stack import DFA, flying_stack, maneuver_row
 
-DFA = M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY
 RHO = 13  # index of rho in the telemetry row
 
 
@@ -25,16 +24,6 @@ def rows_for(c: VehicleClient, seconds: float) -> list[list[float]]:
             if m.get_type() == "DEBUG_FLOAT_ARRAY" and m.name.rstrip("\0") == "maneuver":
                 out.append(list(m.data[:21]))
     return out
-
-
-def wait_t(c: VehicleClient, t_min: float, timeout: float = 30.0) -> list[float]:
-    """Wait until the maneuver clock passes t_min; return that row."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        for r in rows_for(c, 0.1):
-            if r[0] >= t_min:
-                return r
-    raise AssertionError(f"maneuver time never reached {t_min}")
 
 
 def test_commands_accepted_and_refused(tmp_path):
@@ -55,14 +44,14 @@ def test_commands_accepted_and_refused(tmp_path):
         assert c.set_message_interval(M.MAVLINK_MSG_ID_GPS_RAW_INT, 20000) == denied
 
         # pause: v_s ramps to zero over SPD_RAMP_T = 2 s, then rho stops; continue: it moves
-        wait_t(c, 25.0)  # v_s = 0.2 sin(0.05 t) / |r_d^rho| is well away from zero here
+        maneuver_row(c, 25.0)  # v_s = 0.2 sin(0.05 t) / |r_d^rho| is well away from zero here
         assert c.command(M.MAV_CMD_DO_PAUSE_CONTINUE, 0) == ok
-        r0 = wait_t(c, rows_for(c, 0.1)[-1][0] + 4.0)
-        r1 = wait_t(c, r0[0] + 4.0)
+        r0 = maneuver_row(c, rows_for(c, 0.1)[-1][0] + 4.0)
+        r1 = maneuver_row(c, r0[0] + 4.0)
         assert abs(r1[RHO] - r0[RHO]) < 0.02, (r0[RHO], r1[RHO])  # holding (w_s decays)
         assert abs(r1[14]) < 0.01  # rho_dot
         assert c.command(M.MAV_CMD_DO_PAUSE_CONTINUE, 1) == ok
-        r2 = wait_t(c, r1[0] + 4.0)
+        r2 = maneuver_row(c, r1[0] + 4.0)
         assert r2[RHO] - r1[RHO] > 0.5, (r1[RHO], r2[RHO])
         assert c.disarm() == ok
         texts = " | ".join(c.statustexts)

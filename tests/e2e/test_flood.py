@@ -1,9 +1,10 @@
 """The firmware under a flood (issue 5): a real-time fcu (with a real-time sim-bridge) flying
 the paper while another process floods its gcs, api and plant ports with garbage and valid but
-unsolicited MAVLink (tests/flood.py). The loop must keep its control rate (steps counted in the
-onboard log against the maneuver clock, which is wall time in real time), the firmware must not
-crash, and the drops must show in telemetry (SYS_STATUS errors_comm / drop_rate_comm) and in the
-exit line. The figures are printed (pytest -s) and recorded in docs/faults.md."""
+unsolicited MAVLink (tests/harness/flood.py). The loop must keep its control rate (steps
+counted in the onboard log against the maneuver clock, which is wall time in real time), the
+firmware must not crash, and the drops must show in telemetry (SYS_STATUS errors_comm /
+drop_rate_comm) and in the exit line. The figures are printed (pytest -s) and recorded in
+docs/faults.md."""
 
 from __future__ import annotations
 
@@ -12,15 +13,12 @@ import re
 import subprocess
 import time
 
-from pymavlink.dialects.v20 import common as M
-
-from tests.stack import PY, ROOT, env, flying_stack, stop
+from tests.harness.stack import DFA, PY, ROOT, env, flying_stack, last_line, onboard_rows, stop
 
 RATE_HZ = 500.0
 # datagrams/s over the three ports; past each tick's deadline a flood is shed (docs/faults.md)
 FLOOD_RATE = float(os.environ.get("FCU_FLOOD_RATE", "20000"))
 FLOOD_S = 3.0
-DFA = M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY
 
 
 def _window(c, seconds: float) -> tuple[float, float, list, list[float]]:
@@ -40,16 +38,15 @@ def _window(c, seconds: float) -> tuple[float, float, list, list[float]]:
 
 
 def test_realtime_loop_keeps_its_rate_under_a_flood(tmp_path):
-    from tests.test_link_faults import onboard_rows
-
     with flying_stack(tmp_path, ("paper", "--realtime"), ("--mode", "realtime")) as fw, \
             fw.client() as c:
-        plant_side = int(re.search(r"\(from 127\.0\.0\.1:(\d+)\)", fw.stderr.read_text())[1])
+        plant_side = fw.plant_side_port()
         assert c.set_message_interval(DFA, 20000) == 0
         assert c.arm() == 0 and c.start() == 0
         q0, q1, _, d_quiet = _window(c, 1.5)  # quiet: the baseline on this machine
-        flood = subprocess.Popen([PY, "-m", "tests.flood", f"{FLOOD_RATE:g}", f"{FLOOD_S:g}",
-                                  str(fw.port), str(fw.api_port), str(plant_side)],
+        flood = subprocess.Popen([PY, "-m", "tests.harness.flood", f"{FLOOD_RATE:g}",
+                                  f"{FLOOD_S:g}", str(fw.port), str(fw.api_port),
+                                  str(plant_side)],
                                  stdout=subprocess.PIPE, text=True, cwd=ROOT, env=env())
         try:
             f0, f1, status, d_flood = _window(c, FLOOD_S)
@@ -67,7 +64,7 @@ def test_realtime_loop_keeps_its_rate_under_a_flood(tmp_path):
         return sum(1 for t in rows if a < t <= b) / ((b - a) * RATE_HZ)
 
     quiet, flooded = ratio(q0, q1), ratio(f0 + 0.1, f1)
-    line = fw.stderr.read_text().strip().splitlines()[-1]
+    line = last_line(fw.stderr)
     dropped = int(re.search(r"dropped (\d+)", line)[1])
     errs = max(m.errors_comm for m in status + after)
     print(f"\nflood {sent} datagrams in {FLOOD_S:g} s ({sent / FLOOD_S:.0f}/s) on 3 ports: "

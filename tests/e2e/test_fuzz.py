@@ -8,14 +8,14 @@ from __future__ import annotations
 import math
 import random
 import socket
-import struct
 import time
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as M
 
-from tests.stack import flying_stack
+from tests.harness.garbage import garbage
+from tests.harness.stack import flying_stack
 
 HOSTILE = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=32),
                     st.sampled_from([0.0, 1.0, -1.0, 2.0**31, -(2.0**31), 65535.0, 1e38]))
@@ -43,27 +43,11 @@ def hostile_messages(draw) -> list[M.MAVLink_message]:
     ]
 
 
-def garbage(rng: random.Random, good: bytes) -> list[bytes]:
-    """Random bytes, a truncated frame, a bad CRC, a wrong length, an unknown id, MAVLink 1."""
-    bad_crc = bytearray(good)
-    bad_crc[-1] ^= 0xFF
-    wrong_len = bytearray(good)
-    wrong_len[1] = (wrong_len[1] + 7) & 0xFF
-    unknown = bytearray(good)
-    unknown[7:10] = b"\xfe\xff\x00"
-    v1 = struct.pack("<BBBBBB", 0xFE, 9, 0, 255, 0, 0) + bytes(9) + b"\x00\x00"
-    return [bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 300))), good[:rng.randint(
-        1, len(good) - 1)], bytes(bad_crc), bytes(wrong_len), bytes(unknown), v1, good * 3,
-        b"\xfd" * 40]
-
-
 def test_firmware_survives_hostile_input_on_every_port(tmp_path):
     with flying_stack(tmp_path) as fw, fw.client() as c:
         assert c.arm() == 0 and c.start() == 0
         mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
-        import re
-
-        plant_side = int(re.search(r"\(from 127\.0\.0\.1:(\d+)\)", fw.stderr.read_text())[1])
+        plant_side = fw.plant_side_port()
         ports = [fw.port, fw.api_port, plant_side]  # the plant link takes it from a stranger
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         rng = random.Random(1)

@@ -1,9 +1,12 @@
-"""Hardening against link faults (docs/faults.md).
+"""Hardening against link faults (docs/faults.md), through the whole stack.
 
 Fault injection in the bridge (--loss/--dup/--reorder/--delay, deterministic by --fault-seed);
 lockstep flights through faults giving the same onboard log rows as without; the real-time
 plant-link failsafe (bridge stopped with SIGSTOP, resumed with SIGCONT); tracking at 10 % loss in
-real time; the ground-station link loss actions; the non-finite output failsafe of FirmwareCore.
+real time; the ground-station link loss actions, in lockstep and in real time. The fault
+injector, the frame clock and the failsafes of FirmwareCore in process are in
+tests/unit/test_link_faults.py; bad options, --delay and resent frames against one process in
+tests/integration/test_link_faults.py.
 """
 
 from __future__ import annotations
@@ -12,82 +15,20 @@ import math
 import os
 import re
 import signal
-import subprocess
-import sys
-import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fcu.contracts import ZERO_WRENCH, ActuatorOutputs, Wrench
-from fcu.control import Measurement
-from fcu.mavlink import plant_messages as wire
-from fcu.mavlink.link import UdpLink
-from fcu.modules.core import FirmwareCore
-from fcu.modules.logger import read_log
-from fcu.modules.plant_link import LATE_WINDOW_US, Frame, FrameClock
 from groundstation.client.vehicle import VehicleClient
-from sim_bridge.bridge import Bridge, FaultInjector, FaultSpec, FaultStats
-from sim_bridge.plant import PlantParams, make_state
-from tests.stack import ROOT, Fw, env, free_port, start_bridge, start_fw, stop
+from tests.harness.stack import DFA, counters, last_line, maneuver_row, onboard_rows, stack
 
-DFA = M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY
 FAULTS = ("--loss", "0.1", "--dup", "0.05", "--reorder", "0.05", "--delay", "1",
           "--fault-seed", "7", "--resend-timeout", "0.005")
+
+
 COL_T, COL_RHO, COL_VS = 0, 13, 15
-
-
-# -- helpers ----------------------------------------------------------------------------------
-@contextmanager
-def stack(tmp: Path, bridge_args: tuple[str, ...] = ("paper",),
-          fw_args: tuple[str, ...] = ()) -> Iterator[tuple[Fw, subprocess.Popen]]:
-    """A bridge and a firmware with plant state arriving (tests.stack.flying_stack, but the
-    bridge process is handed out too)."""
-    plant_port = free_port()
-    bridge = start_bridge(tmp, plant_port, *bridge_args)
-    fw = None
-    try:
-        fw = start_fw(tmp / "fw", plant_port, fw_args)
-        with fw.client() as c:
-            end = time.monotonic() + 5.0
-            while not any(m.get_type() == "LOCAL_POSITION_NED" for m in c.recv(0.1)):
-                if time.monotonic() > end:
-                    pytest.fail(f"no plant state: {fw.stderr.read_text()[-300:]!r}")
-        yield fw, bridge
-    finally:
-        if fw is not None:
-            stop(fw.proc)
-        if bridge.poll() is None:
-            os.kill(bridge.pid, signal.SIGCONT)  # in case a test left it stopped
-        stop(bridge)
-
-
-def maneuver_t(c: VehicleClient, t_min: float, timeout: float = 30.0) -> float:
-    """Pump until the streamed telemetry row's t passes ``t_min``; returns that t."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        for m in c.recv(0.05):
-            if m.get_type() == "DEBUG_FLOAT_ARRAY" and m.data[0] >= t_min:
-                return float(m.data[0])
-    raise AssertionError(f"the maneuver clock never reached {t_min} s")
-
-
-def onboard_rows(fw: Fw) -> list[tuple[float, ...]]:
-    logs = sorted((fw.dir / "logs").glob("maneuver_*.bin"))
-    assert logs, "no onboard log"
-    return read_log(logs[-1])[0]
-
-
-def last_line(path: Path) -> str:
-    return path.read_text().strip().splitlines()[-1]
-
-
-def counters(line: str) -> dict[str, int]:
-    return {k: int(v) for k, v in re.findall(r"(\w+)=(\d+)\b(?!\.)", line)}
 
 
 def fly(tmp: Path, bridge_args: tuple[str, ...], fw_args: tuple[str, ...], seconds: float,
@@ -98,94 +39,10 @@ def fly(tmp: Path, bridge_args: tuple[str, ...], fw_args: tuple[str, ...], secon
         with fw.client() as c:
             assert c.set_message_interval(DFA, dfa_us) == 0
             assert c.arm() == 0 and c.start() == 0
-            maneuver_t(c, seconds, timeout=60.0)
+            maneuver_row(c, seconds, timeout=60.0)
             assert c.disarm() == 0
     rows = [r for r in onboard_rows(fw) if r[0] <= seconds + 1e-9]
     return rows, last_line(fw.stderr), last_line(tmp / "bridge.stderr")
-
-
-def hover_meas(z: float = 0.5) -> Measurement:
-    return Measurement((0.0, 0.0, z), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
-
-
-# -- the fault injector ------------------------------------------------------------------------
-def test_fault_pattern_is_deterministic_per_seed_and_direction():
-    def pattern(seed: int, direction: str, n: int = 2000) -> list[list[int]]:
-        inj = FaultInjector(FaultSpec(0.1, 0.05, 0.05, 0.0, seed), FaultStats())
-        return [inj.route(direction, i) for i in range(n)]
-
-    a = pattern(3, "tx")
-    assert a == pattern(3, "tx")
-    assert a != pattern(4, "tx") and a != pattern(3, "rx")
-    # what goes out: every datagram not lost, exactly once more if duplicated, none invented
-    out = [x for group in a for x in group]
-    lost = sum(1 for g in a if not g)
-    assert set(out) <= set(range(2000)) and 0.05 < (2000 - len(set(out))) / 2000 < 0.15, lost
-    # reorder = hold one and deliver it after the next
-    inj = FaultInjector(FaultSpec(reorder=1.0), FaultStats())
-    assert [inj.route("tx", i) for i in range(4)] == [[], [1, 0], [], [3, 2]]
-    st = FaultStats()
-    inj = FaultInjector(FaultSpec(loss=1.0, dup=1.0), st)
-    assert all(inj.route("rx", i) == [] for i in range(10)) and st.lost_rx == 10
-    inj = FaultInjector(FaultSpec(dup=1.0), st)
-    assert inj.route("tx", 1) == [1, 1] and st.dup_tx == 1
-    with pytest.raises(ValueError, match="loss"):
-        FaultSpec(loss=1.5)
-
-
-def test_bad_fault_options_exit_2_naming_the_option():
-    cases = [("--loss", "1.5"), ("--loss", "nan"), ("--dup", "-0.1"), ("--reorder", "x"),
-             ("--delay", "-1"), ("--delay", "inf"), ("--fault-seed", "-1"),
-             ("--fault-seed", "1.5")]
-    procs = [(subprocess.Popen([sys.executable, "-m", "sim_bridge.bridge", opt, val, "--port",
-                                "0"], stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True, env=env(), cwd=ROOT), opt)
-             for opt, val in cases]
-    try:
-        for p, opt in procs:
-            out, err = p.communicate(timeout=20)
-            lines = err.strip().splitlines()
-            assert p.returncode == 2 and len(lines) == 1 and opt in lines[0], (opt, err)
-    finally:
-        for p, _ in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
-
-
-def test_delay_holds_each_state_frame_without_stalling_the_loop():
-    """--delay in lockstep: every frame reaches the firmware DELAY after its reply (a queue,
-    not a sleep: the bridge still answers heartbeats and replies meanwhile)."""
-    delay = 0.03
-    blink = UdpLink(bind=("127.0.0.1", 0))
-    fwl = UdpLink(bind=("127.0.0.1", 0), remote=blink.address)
-    b = Bridge(PlantParams(2.0, 9.8, (0.005, 0.005, 0.005)), make_state((0.0, 0.0, 0.5)),
-               500.0, "lockstep", blink, quiet=True, faults=FaultSpec(delay=delay))
-    th = threading.Thread(target=b.run, kwargs={"max_frames": 3}, daemon=True)
-    th.start()
-    try:
-        t_reply = time.monotonic()
-        fwl.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 0, 0,
-                                             0, 3))
-        gaps = []
-        end = time.monotonic() + 5.0
-        while len(gaps) < 3 and time.monotonic() < end:
-            for msg, _ in fwl.recv(time.monotonic()):
-                if msg.get_type() != "ODOMETRY" or msg.time_usec // 2000 != len(gaps):
-                    continue
-                now = time.monotonic()
-                gaps.append(now - t_reply)
-                fwl.send(wire.actuator_message(ActuatorOutputs(
-                    msg.time_usec, Wrench(19.6, (0.0, 0.0, 0.0)), True, True, True)))
-                t_reply = now
-            time.sleep(0.001)
-        th.join(2.0)
-    finally:
-        b.stop()
-        blink.close()
-        fwl.close()
-    assert len(gaps) == 3 and all(delay <= g < delay + 0.05 for g in gaps), gaps
-    assert b.fault_stats.delayed >= 3 and "delayed=" in b.summary()
 
 
 # -- lockstep: faults cost time only ----------------------------------------------------------
@@ -210,7 +67,7 @@ def test_realtime_plant_blackout_failsafe_and_recovery(tmp_path):
         with fw.client() as c:
             assert c.set_message_interval(DFA, 20000) == 0
             assert c.arm() == 0 and c.start() == 0
-            t_before = maneuver_t(c, 1.5)
+            t_before = maneuver_row(c, 1.5)[0]
             os.kill(bridge.pid, signal.SIGSTOP)
             t_stop = time.monotonic()
             critical = health = t_frozen = None
@@ -224,9 +81,14 @@ def test_realtime_plant_blackout_failsafe_and_recovery(tmp_path):
                         t_frozen = m.data[0]
             assert any(t.startswith("plant link lost: failsafe") for t in c.statustexts)
             assert critical is not None and 0.25 < critical < 1.0, critical
-            assert health == 0 and t_frozen is not None
+            # the control is unhealthy while the plant link is down; the store is fine
+            control = (M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+                       | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+                       | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL)
+            assert health is not None and health & control == 0, health
+            assert health & M.MAV_SYS_STATUS_LOGGING and t_frozen is not None
             os.kill(bridge.pid, signal.SIGCONT)
-            t_back = maneuver_t(c, t_frozen + 1.5, timeout=5.0)
+            t_back = maneuver_row(c, t_frozen + 1.5, timeout=5.0)[0]
             assert "plant link back: continuing" in c.statustexts
             hb = c.wait_heartbeat()
             while hb.system_status == M.MAV_STATE_CRITICAL:  # one may still be on its way
@@ -246,6 +108,7 @@ def test_realtime_plant_blackout_failsafe_and_recovery(tmp_path):
     assert "non-finite 0" in line and "failsafes 1" in line, line
 
 
+@pytest.mark.slow
 def test_realtime_tracking_at_ten_percent_loss(tmp_path):
     """|r - r_d| for t >= 10 s of a 20 s real-time paper flight, 10 % loss both directions,
     against the same flight without loss (the bound of docs/faults.md)."""
@@ -356,82 +219,6 @@ def test_gcs_loss_continue_keeps_flying(tmp_path):
     assert later[-1][COL_RHO] > later[0][COL_RHO] + 0.1
 
 
-def test_bad_failsafe_options_exit_2():
-    for args, name in ((("--plant-timeout", "0"), "--plant-timeout"),
-                       (("--gcs-timeout", "-1"), "--gcs-timeout"),
-                       (("--gcs-timeout", "nan"), "--gcs-timeout"),
-                       (("--gcs-loss-action", "rtl"), "--gcs-loss-action")):
-        r = subprocess.run([sys.executable, "-m", "fcu.app", *args], capture_output=True,
-                           text=True, timeout=20, cwd=ROOT, env=env())
-        lines = r.stderr.strip().splitlines()
-        assert r.returncode == 2 and name in lines[-1], (args, r.stderr)
-
-
-# -- the core and the frame clock: non-finite output, late frames, failsafe, resets ---------
-def test_non_finite_measurement_zeroes_outputs_and_stops_the_maneuver():
-    texts, rows = [], []
-    core = FirmwareCore(notify=texts.append, log_row=rows.append)
-    assert core.arm() is None and core.start() is None
-    w = core.step(0, hover_meas())
-    assert w.u > 0 and core.running
-    nan = float("nan")
-    out = core.step(2000, Measurement((nan, 0.0, 0.5), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
-                                      (0.0, 0.0, 0.0)))
-    assert out == ZERO_WRENCH and not core.running and core.controller.c.nonfinite == 1
-    assert texts == ["non-finite controller output: maneuver stopped, outputs zeroed"]
-    assert len(rows) == 1  # the bad step is not logged
-    assert core.step(4000, hover_meas()) == ZERO_WRENCH  # stays stopped
-
-
-def test_frame_clock_tells_new_duplicate_late_missed_and_reset_frames():
-    clock = FrameClock(2000)
-    t0 = 1_000_000
-    assert [clock.classify(t0 + k * 2000) for k in range(5)] == [Frame.NEW] * 5
-    assert clock.classify(t0 + 8000) is Frame.DUPLICATE  # a resend of the newest
-    assert clock.classify(t0 + 6000) is Frame.LATE  # a reordered datagram: the newer is in use
-    assert clock.classify(t0 + 14000) is Frame.NEW and clock.c.missed == 2
-    assert clock.classify(t0 + 14000 - LATE_WINDOW_US) is Frame.LATE  # at the window's edge
-    restart = t0 + 14000 - LATE_WINDOW_US - 2000
-    assert clock.classify(restart) is Frame.RESET  # beyond it
-    assert clock.classify(restart + 2000) is Frame.NEW  # the new clock goes on
-    c = clock.c
-    assert (c.frames, c.duplicates, c.late, c.resets, c.missed) == (11, 1, 2, 1, 2)
-    # a changed reset counter is a restarted plant whatever its time says
-    clock = FrameClock(2000)
-    assert clock.classify(0, 3) is Frame.NEW and clock.classify(2000, 3) is Frame.NEW
-    assert clock.classify(4000, 4) is Frame.RESET and clock.c.resets == 1
-
-
-def test_failsafe_freezes_the_maneuver_clock_and_the_controller():
-    core = FirmwareCore()
-    assert core.arm() is None and core.start() is None
-    for k in range(5):
-        core.step(k * 2000, hover_meas())
-    # failsafe: hover thrust of the estimated mass, no torque, nothing advances
-    w = core.failsafe_hold()
-    assert w.u == pytest.approx(9.8 / core.st.k_hat) and w.tau == (0.0, 0.0, 0.0)
-    assert core.failsafes == 1 and core.failsafe_hold() == w and core.failsafes == 1
-    assert core.status().failsafe
-    t_frozen = core.t
-    core.failsafe_clear()
-    assert not core.status().failsafe
-    core.step(8000 + 2_000_000, hover_meas())  # 2 s later
-    assert core.t == pytest.approx(t_frozen + 0.002)
-    core.step(8000 + 2_002_000, hover_meas())
-    assert core.t == pytest.approx(t_frozen + 0.004)
-
-
-def test_a_plant_reset_stops_the_maneuver():
-    texts = []
-    core = FirmwareCore(notify=texts.append)
-    assert core.arm() is None and core.start() is None
-    for k in range(100):
-        core.step(1_000_000 + k * 2000, hover_meas())
-    core.plant_reset()
-    assert core.step(0, hover_meas()) == ZERO_WRENCH and not core.running and core.armed
-    assert texts == ["plant reset detected (time went backwards): maneuver stopped"]
-
-
 # -- ground-station link loss in real time (wall-clock timeout) --------------------------------
 GCS_HB = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
                                      M.MAV_STATE_ACTIVE, 3)
@@ -514,48 +301,3 @@ def test_realtime_gcs_loss_continue_keeps_flying(tmp_path):
     rows_for(c, 0.3)
     assert "ground station link back" in c.statustexts
     next(run, None)
-
-
-def test_a_resent_frame_gets_the_answer_it_had_even_after_arming(tmp_path):
-    """Lockstep: the firmware answers frame k disarmed, the answer is lost, the vehicle is
-    armed and started, the bridge resends frame k: the firmware must answer it exactly as
-    before (disarmed), or the plant would integrate frame k with the old zero output and the
-    maneuver would start from a fallen state (seen as a rare hash change of a lossy flight)."""
-    plant = UdpLink(bind=("127.0.0.1", 0))
-    try:
-        fw = start_fw(tmp_path / "fw", plant.address[1])
-        try:
-            state = make_state((0.0, 0.0, 0.5))
-
-            def frame(k: int) -> bytes:
-                plant.send_bytes(wire.encode_odometry(plant, k * 2000, state), fw_addr)
-                end = time.monotonic() + 5.0
-                while time.monotonic() < end:
-                    for data, _ in plant.recv_datagrams():
-                        got = wire.decode_actuators(plant, data)
-                        if got is not None and got[0] == k * 2000:
-                            return data
-                    time.sleep(0.001)
-                pytest.fail(f"no answer to frame {k}")
-
-            end = time.monotonic() + 5.0  # the firmware's HEARTBEAT gives its plant address
-            fw_addr = None
-            while fw_addr is None and time.monotonic() < end:
-                for _, addr in plant.recv(0.0):
-                    fw_addr = addr
-                time.sleep(0.01)
-            assert fw_addr is not None
-            for k in range(3):
-                frame(k)
-            first = frame(3)
-            assert not wire.decode_actuators(plant, first)[2].armed
-            with fw.client() as c:
-                assert c.arm() == 0 and c.start() == 0
-            again = frame(3)  # the resend: the same answer, byte for byte
-            assert again == first
-            nxt = wire.decode_actuators(plant, frame(4))[2]
-            assert nxt.armed and nxt.auto  # the next new frame: armed and flying
-        finally:
-            stop(fw.proc)
-    finally:
-        plant.close()

@@ -54,8 +54,8 @@ from fcu.mavlink.params_file import MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32,
 from fcu.mavlink.text import f32, int32_to_wire, wire_to_int32
 from groundstation.client.mission import download_mission
 from groundstation.client.vehicle import VehicleClient
+from tests.harness.stack import ROOT, env, free_port, stop, wait_for
 
-ROOT = Path(__file__).resolve().parent.parent
 M = mavutil.mavlink
 NUM = r"(-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)"
 # MAVProxy prints its prompt ("MAV> ", "LOITER> ", ...) without a newline from two threads, so
@@ -77,34 +77,6 @@ if MAVPROXY is None and os.environ.get("CI"):
     raise RuntimeError("CI must install MAVProxy: pip install --no-deps MAVProxy==1.8.75 pyserial")
 pytestmark = pytest.mark.skipif(MAVPROXY is None, reason="mavproxy.py is not installed "
                                 "(pip install --no-deps MAVProxy==1.8.75 pyserial)")
-
-
-def free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
-def wait_for(fn, timeout: float = 5.0, step: float = 0.02):
-    deadline = time.monotonic() + timeout
-    while True:
-        r = fn()
-        if r or time.monotonic() > deadline:
-            return r
-        time.sleep(step)
-
-
-def stop_process(p: subprocess.Popen, timeout: float = 5.0) -> int:
-    if p.poll() is None:
-        p.send_signal(signal.SIGTERM)
-        try:
-            p.wait(timeout)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
-    return p.returncode
 
 
 # -- MAVProxy driver ------------------------------------------------------------------------
@@ -290,18 +262,16 @@ class Sitl:
         self.params_file = work / "p.params"
         self.fcu_err = work / "fcu.stderr"
         self.bridge_err = work / "bridge.stderr"
-        env = dict(os.environ)
-        env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
         self._files = [self.fcu_err.open("w"), self.bridge_err.open("w")]
         self.bridge = subprocess.Popen(
             [sys.executable, "-m", "sim_bridge.bridge", "paper", "--port", str(self.plant_port),
-             "--quiet"], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+             "--quiet"], cwd=ROOT, env=env(), stdout=subprocess.DEVNULL,
             stderr=self._files[1])
         self.fcu = subprocess.Popen(
             [sys.executable, "-m", "fcu.app", "--gcs-port", str(self.gcs_port), "--api-port",
              str(self.api_port), "--plant", f"127.0.0.1:{self.plant_port}", "--params",
              str(self.params_file), "--log-dir", str(work / "logs")],
-            cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=self._files[0])
+            cwd=ROOT, env=env(), stdout=subprocess.DEVNULL, stderr=self._files[0])
         # Lockstep runs as fast as the CPU allows (the pair is busy even while disarmed), so on
         # a small machine it starves the ground stations, whose UDP buffers then overflow; a
         # lower priority for the pair changes nothing in a lockstep run but its wall speed.
@@ -316,7 +286,7 @@ class Sitl:
                 f"bridge stderr:\n{self.bridge_err.read_text()}")
 
     def stop(self) -> tuple[int, int]:
-        rcs = stop_process(self.fcu), stop_process(self.bridge)
+        rcs = stop(self.fcu, 5.0), stop(self.bridge, 5.0)
         for f in self._files:
             f.close()
         return rcs

@@ -1,16 +1,15 @@
 """gcs sitl: the stack as separate processes in lockstep over UDP, end to end.
 
 Lockstep determinism (byte-identical CSV), agreement with gcs simulate to float32 precision,
-and clean shutdown: on success, on Ctrl-C and when a process of the stack dies.
+and clean shutdown: on success, on Ctrl-C and when a process of the stack dies. Bad scenarios
+and options, refused before anything starts: tests/integration/test_sitl.py.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-import re
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -19,47 +18,22 @@ import numpy as np
 import pytest
 
 from groundstation.analysis.telemetry import COLUMNS, read_csv
-from tests.conftest import ROOT, run_gcs
-from tests.stack import free_ports
+from tests.harness.stack import (
+    assert_ports_free,
+    counters,
+    env,
+    free_ports,
+    kill,
+    last_line,
+    port_args,
+    run_gcs,
+    stack_pids,
+)
 
 # sha256 of telemetry.csv of `gcs sitl paper --duration 6` (and `square`), recorded at commit
 # 48ea56a before the lockstep hot path was rewritten; any change to a result changes them.
 PAPER_6S_SHA256 = "b56aff8a5e790bdefd17db3887096602c1eef23b5ffdc3f42157167056cea327"
 SQUARE_6S_SHA256 = "e7a5c975b827c184703b49a96fd537dd3fbf85cadd924cac6028ca635a79be5e"
-
-
-def port_args(ports: list[int]) -> list[str]:
-    return ["--plant-port", str(ports[0]), "--gcs-port", str(ports[1]), "--api-port",
-            str(ports[2])]
-
-
-def assert_ports_free(ports: list[int]) -> None:
-    for p in ports:
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            s.bind(("127.0.0.1", p))
-        finally:
-            s.close()
-
-
-def stack_pids(ports: list[int]) -> list[int]:
-    """PIDs of fcu/sim-bridge processes started with these ports (none must outlive gcs sitl)."""
-    pids = []
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            with open(f"/proc/{d}/cmdline", "rb") as f:
-                args = f.read().replace(b"\0", b" ").decode(errors="replace")
-            with open(f"/proc/{d}/stat") as f:
-                if f.read().rsplit(")", 1)[1].split()[0] == "Z":
-                    continue  # a zombie holds no port and runs nothing
-        except OSError:
-            continue
-        if ("fcu.app" in args or "sim_bridge.bridge" in args) and any(
-                f" {p} " in args + " " or f":{p} " in args + " " for p in ports):
-            pids.append(int(d))
-    return pids
 
 
 def test_sitl_lockstep_deterministic_and_matches_simulate(tmp_path):
@@ -129,12 +103,10 @@ def test_sitl_mission_results_unchanged(tmp_path):
 
 
 def _start_sitl(tmp_path, ports, duration="60"):
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     out = tmp_path / "out"
     p = subprocess.Popen([sys.executable, "-m", "groundstation.cli", "sitl", "paper", "--out",
                           str(out), "--duration", duration, *port_args(ports)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env())
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         log = out / "fcu.log"
@@ -143,7 +115,7 @@ def _start_sitl(tmp_path, ports, duration="60"):
         if p.poll() is not None:
             pytest.fail(f"gcs sitl ended early: {p.communicate()}")
         time.sleep(0.1)
-    p.kill()
+    kill(p)
     pytest.fail("the maneuver never started")
 
 
@@ -158,8 +130,7 @@ def test_sitl_reports_a_dead_process_and_cleans_up(tmp_path, victim):
         os.kill(pids[0], signal.SIGKILL)
         out, err = p.communicate(timeout=30)
     finally:
-        if p.poll() is None:
-            p.kill()
+        kill(p)
     assert p.returncode == 1, err
     name = "sim-bridge" if victim.startswith("sim") else "fcu"
     assert f"{name} exited" in err
@@ -175,22 +146,12 @@ def test_sitl_ctrl_c_stops_everything(tmp_path):
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=30)
     finally:
-        if p.poll() is None:
-            p.kill()
+        kill(p)
     assert p.returncode == 130, err
     assert "interrupted" in err
     time.sleep(0.2)
     assert stack_pids(ports) == []
     assert_ports_free(ports)
-
-
-def test_sitl_bad_scenario_starts_nothing(tmp_path):
-    ports = free_ports(3)
-    out = tmp_path / "out"
-    r = run_gcs("sitl", "no-such", "--out", str(out), *port_args(ports))
-    assert r.returncode == 2 and "no-such" in r.stderr
-    assert not out.exists()
-    assert stack_pids(ports) == []
 
 
 def test_two_vehicles_at_once_do_not_cross_talk(tmp_path):
@@ -238,28 +199,11 @@ def test_sitl_passes_link_faults_and_failsafes_and_lockstep_rows_stay_identical(
     assert r.returncode == 0, r.stdout + r.stderr
     data = (out / "telemetry.csv").read_bytes()
     assert hashlib.sha256(data).hexdigest() == PAPER_6S_SHA256, "faults changed the rows"
-    bridge_line = (out / "sim-bridge.log").read_text().strip().splitlines()[-1]
-    n = {k: int(v) for k, v in re.findall(r"(\w+)=(\d+)\b(?!\.)", bridge_line)}
+    bridge_line = last_line(out / "sim-bridge.log")
+    n = counters(bridge_line)
     assert n["lost_tx"] > 100 and n["lost_rx"] > 100 and n["dup_tx"] > 20, bridge_line
     assert n["reordered_tx"] > 20 and n["delayed"] > 3000 and n["resends"] > 200, bridge_line
     assert f"sitl: {bridge_line}" in r.stdout  # gcs sitl reports what was injected
     fcu_log = (out / "fcu.log").read_text()
     assert "resets 0, missed 0," in fcu_log and "ground station link lost: continuing" in fcu_log
     assert stack_pids(ports) == []
-
-
-def test_sitl_bad_fault_and_failsafe_options_start_nothing(tmp_path):
-    cases = [("--loss", "1.5"), ("--dup", "nan"), ("--reorder", "-0.1"), ("--delay", "20000"),
-             ("--fault-seed", "x"), ("--resend-timeout", "0"), ("--plant-timeout", "0"),
-             ("--gcs-timeout", "-1"), ("--gcs-loss-action", "rtl")]
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    procs = [(subprocess.Popen([sys.executable, "-m", "groundstation.cli", "sitl", "paper",
-                                "--out", str(tmp_path / opt), opt, val],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               env=env), opt) for opt, val in cases]
-    for p, opt in procs:
-        out, err = p.communicate(timeout=60)
-        lines = err.strip().splitlines()
-        assert p.returncode == 2 and len(lines) == 1 and opt in lines[0], (opt, err)
-        assert not (tmp_path / opt).exists()

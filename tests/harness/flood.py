@@ -1,6 +1,6 @@
-"""A UDP flooder, run as its own process by tests/test_flood.py:
+"""A UDP flooder, run as its own process by tests/e2e/test_flood.py:
 
-    python -m tests.flood RATE SECONDS PORT [PORT ...]
+    python -m tests.harness.flood RATE SECONDS PORT [PORT ...]
 
 Sends RATE datagrams per second in all (round-robin over the ports of 127.0.0.1) for SECONDS
 of wall time: garbage (random bytes, truncated frames, bad CRCs, wrong lengths, unknown message
@@ -17,7 +17,7 @@ import time
 
 from pymavlink.dialects.v20 import common as M
 
-from tests.test_fuzz import garbage
+from tests.harness.garbage import garbage
 
 
 def datagrams(seed: int = 1) -> list[bytes]:

@@ -1,25 +1,20 @@
 """The plant bridge as a real process on real UDP: protocol, physics, robustness, CLI.
 
-Each test starts ``python -m sim_bridge.bridge`` and plays the firmware with a UdpLink: it sends
-HEARTBEAT, receives ODOMETRY and answers with HIL_ACTUATOR_CONTROLS (fcu.mavlink.plant_messages).
-Frames on the
+Each test starts ``python -m sim_bridge.bridge`` and plays the firmware with a UdpLink
+(tests.harness.bridge: BridgeProc, FakeFirmware): it sends HEARTBEAT, receives ODOMETRY and
+answers with HIL_ACTUATOR_CONTROLS (fcu.mavlink.plant_messages). Frames on the
 wire are NED/FRD; fcu.mavlink.plant_messages.measurement_from_odometry brings them back to ENU/FLU.
+The Bridge class in process is tested in tests/unit/test_bridge.py.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import random
-import re
-import select
 import signal
 import socket
-import subprocess
-import sys
 import threading
 import time
-from collections import deque
 from pathlib import Path
 
 import pytest
@@ -28,151 +23,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from fcu.contracts import ActuatorOutputs, Wrench
 from fcu.mavlink import plant_messages as wire
 from fcu.mavlink.link import UdpLink
-from sim_bridge.bridge import Bridge
-from sim_bridge.plant import PlantParams, make_state
-
-ROOT = Path(__file__).resolve().parent.parent
-M, G = 2.0, 9.8  # the paper scenario's vehicle
-Z0 = 0.5  # its initial altitude [m] ENU
-HOVER = M * G  # 19.6 N
-
-
-def free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
-def _env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    return env
-
-
-class BridgeProc:
-    """``python -m sim_bridge.bridge`` as a subprocess; stderr collected by a thread."""
-
-    def __init__(self, *args: str, quiet: bool = True) -> None:
-        self.port = free_port()
-        cmd = [sys.executable, "-m", "sim_bridge.bridge", *args, "--port", str(self.port)]
-        if quiet:
-            cmd.append("--quiet")
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.PIPE, text=True, env=_env(), cwd=ROOT)
-        self.lines: list[str] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        assert self.proc.stderr is not None
-        for line in self.proc.stderr:
-            self.lines.append(line.rstrip("\n"))
-
-    def wait_line(self, pattern: str, timeout: float = 5.0) -> str:
-        t_end = time.monotonic() + timeout
-        while time.monotonic() < t_end:
-            for line in self.lines:
-                if re.search(pattern, line):
-                    return line
-            time.sleep(0.01)
-        raise AssertionError(f"no stderr line matching {pattern!r}: {self.lines}")
-
-    def terminate(self, sig: int = signal.SIGTERM, timeout: float = 2.0) -> tuple[int, float]:
-        """Send ``sig``; returns (exit code, seconds until exit)."""
-        t = time.monotonic()
-        self.proc.send_signal(sig)
-        rc = self.proc.wait(timeout)
-        self._reader.join(1.0)
-        return rc, time.monotonic() - t
-
-    def summary(self) -> dict[str, float]:
-        line = [s for s in self.lines if "stopped" in s][-1]
-        return {k: float(v) for k, v in re.findall(r"(\w+)=([-\d.]+)", line)}
-
-    def __enter__(self) -> BridgeProc:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait(5)
-        if self.proc.stderr is not None:
-            self.proc.stderr.close()
-
-
-class FakeFirmware:
-    """The firmware side of the plant link."""
-
-    def __init__(self, port: int) -> None:
-        self.link = UdpLink(bind=("127.0.0.1", 0), remote=("127.0.0.1", port), sysid=1,
-                            compid=1)
-        self.queue: deque[mavlink.MAVLink_message] = deque()
-        self.heartbeats: list[mavlink.MAVLink_message] = []
-
-    def close(self) -> None:
-        self.link.close()
-
-    def heartbeat(self) -> None:
-        self.link.send(mavlink.MAVLink_heartbeat_message(
-            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0,
-            mavlink.MAV_STATE_STANDBY, 3))
-
-    def answer(self, t: int, u: float = 0.0, tau: tuple[float, float, float] = (0.0, 0.0, 0.0),
-               armed: bool = True, auto: bool = True, lockstep: bool = True) -> None:
-        self.link.send(wire.actuator_message(ActuatorOutputs(t, Wrench(u, tau), armed, auto,
-                                                             lockstep)))
-
-    def odometry(self, timeout: float = 1.0) -> mavlink.MAVLink_odometry_message | None:
-        """The next ODOMETRY (resends included), or None after ``timeout`` [s]."""
-        t_end = time.monotonic() + timeout
-        while True:
-            while self.queue:
-                m = self.queue.popleft()
-                if m.get_type() == "ODOMETRY":
-                    return m
-                if m.get_type() == "HEARTBEAT":
-                    self.heartbeats.append(m)
-            left = t_end - time.monotonic()
-            if left <= 0:
-                return None
-            select.select([self.link.sock], [], [], left)
-            self.queue.extend(m for m, _ in self.link.recv())
-
-    def connect(self, timeout: float = 5.0) -> mavlink.MAVLink_odometry_message:
-        """HEARTBEAT (repeated until the bridge is up) until the first ODOMETRY arrives."""
-        t_end = time.monotonic() + timeout
-        while time.monotonic() < t_end:
-            self.heartbeat()
-            m = self.odometry(0.05)
-            if m is not None:
-                return m
-        raise AssertionError("the bridge never sent ODOMETRY")
-
-    def next_frame(self, t: int, timeout: float = 1.0) -> mavlink.MAVLink_odometry_message:
-        """The next ODOMETRY of a frame other than ``t`` (skipping resends of ``t``)."""
-        t_end = time.monotonic() + timeout
-        while True:
-            m = self.odometry(max(0.0, t_end - time.monotonic()))
-            assert m is not None, f"no frame after {t}"
-            if m.time_usec != t:
-                return m
-
-    def step(self, m: mavlink.MAVLink_odometry_message, **kw: object
-             ) -> mavlink.MAVLink_odometry_message:
-        """Answer frame ``m`` and return the next one."""
-        self.answer(m.time_usec, **kw)
-        return self.next_frame(m.time_usec)
-
-
-def state_of(m: mavlink.MAVLink_odometry_message) -> tuple[float, ...]:
-    meas = wire.measurement_from_odometry(m)
-    assert meas is not None
-    return (*meas.r, *meas.v, *meas.eta, *meas.omega)
-
-
-INITIAL = (0.0, 0.0, Z0) + (0.0,) * 9
+from tests.harness.bridge import HOVER, INITIAL, Z0, BridgeProc, FakeFirmware, G, state_of
+from tests.harness.stack import ROOT, bridge_popen, kill
 
 
 # -- protocol ---------------------------------------------------------------------------------
@@ -362,10 +214,7 @@ def test_bad_command_line_exits_2_with_one_line(tmp_path: Path) -> None:
         (["no_such_scenario"], "no_such_scenario"),
         ([str(bad)], "vehicle.m"),
     ]
-    procs = [(subprocess.Popen([sys.executable, "-m", "sim_bridge.bridge", *args, "--port", "0"],
-                               stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True, env=_env(), cwd=ROOT), name)
-             for args, name in cases]
+    procs = [(bridge_popen(*args), name) for args, name in cases]
     try:
         for p, name in procs:
             out, err = p.communicate(timeout=10)
@@ -375,9 +224,7 @@ def test_bad_command_line_exits_2_with_one_line(tmp_path: Path) -> None:
             assert out == ""
     finally:
         for p, _ in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
+            kill(p)
 
 
 def test_garbage_and_odd_messages_do_not_break_lockstep() -> None:
@@ -477,41 +324,15 @@ def test_realtime_free_runs_on_the_wall_clock() -> None:
         assert s["mismatches"] == 0 and s["resends"] == 0
 
 
-# -- in process ------------------------------------------------------------------------------
-def test_bridge_class_step_by_step() -> None:
-    link = UdpLink(bind=("127.0.0.1", 0))
-    bridge = Bridge(PlantParams.default(), make_state(r=(0.0, 0.0, Z0)), 500.0, "lockstep", link,
-                    resend_timeout=0.01, quiet=True)
-    fw = FakeFirmware(link.address[1])
-    try:
-        assert bridge.dt_us == 2000 and bridge.dt == 0.002 and bridge.time_usec == 0
-        assert not bridge.wait_for_firmware(0.02)
-        fw.heartbeat()
-        assert bridge.wait_for_firmware(1.0)
-        m = fw.odometry(1.0)
-        assert m is not None and m.time_usec == 0
-        assert not bridge.step_lockstep(max_wait=0.05)  # unanswered: resent, still frame 0
-        assert bridge.k == 0 and bridge.stats.resends >= 1
-        fw.answer(0, u=0.0)
-        assert bridge.step_lockstep(max_wait=1.0)
-        assert bridge.k == 1 and bridge.time_usec == 2000
-        assert bridge.state[2] == pytest.approx(Z0 - 0.5 * G * 0.002**2, abs=1e-15)
-        assert bridge.state[5] == pytest.approx(-G * 0.002, abs=1e-15)
-    finally:
-        fw.close()
-        link.close()
-    with pytest.raises(ValueError):
-        Bridge(PlantParams.default(), INITIAL, 0.0, "lockstep", link)
-    with pytest.raises(ValueError):
-        Bridge(PlantParams.default(), INITIAL, 500.0, "warp", link)
-
-
 def test_lockstep_throughput() -> None:
-    """A firmware answering as fast as it can: the round trip rate, printed for the record."""
+    """A firmware answering as fast as it can: every answer advances exactly one frame (no
+    stale reply); the round-trip rate is printed for the record (speed is measured
+    by gcs bench, not asserted here)."""
     with BridgeProc("paper", "--rate", "500") as b:
         fw = FakeFirmware(b.port)
         try:
             m = fw.connect()
+            t_first = m.time_usec
             n, t0 = 0, time.monotonic()
             while time.monotonic() - t0 < 1.0:
                 m = fw.step(m, u=HOVER)
@@ -520,6 +341,10 @@ def test_lockstep_throughput() -> None:
         finally:
             fw.close()
         print(f"lockstep round trips: {rate:.0f} frames/s")
-        assert rate > 300
+        assert n > 0 and m.time_usec == t_first + n * 2000
+        rc, _ = b.terminate()
+        assert rc == 0
+        s = b.summary()
+        assert s["stale"] == 0 and s["frames"] == n
         assert b.terminate()[0] == 0
         assert b.summary()["frames"] == n

@@ -1,7 +1,5 @@
-"""Crashes of the firmware process (kill -9) and its parameter store.
+"""Crashes of the firmware process (kill -9) and its parameter store, the firmware on its own.
 
-* kill -9 mid-flight, restart on the same ``--params`` file: every parameter set before the
-  kill is back, and the vehicle flies again.
 * kill -9 during a parameter save (held between the fsync of the temporary file and the rename
   by the ``FCU_FAULT_SAVE_STALL`` hook of ``fcu.mavlink.params_file.write_params``): the store is
   the
@@ -9,17 +7,15 @@
 * kill -9 at random moments while parameters are set at full speed (no hook): the store is
   always one complete table the firmware held (the one before some PARAM_SET or after it),
   and the next start reads it.
+
+kill -9 mid-flight and a restart that flies again: tests/e2e/test_crash.py; the hook itself:
+tests/unit/test_crash.py.
 """
 
 from __future__ import annotations
 
-import os
 import random
-import signal
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
-from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import common as M
@@ -33,40 +29,10 @@ from fcu.mavlink.params_file import (
     read_params,
 )
 from fcu.mavlink.text import int32_to_wire
-from groundstation.client.vehicle import VehicleClient, f32, wire_value
-from tests.stack import Fw, flying_stack, start_fw, stop
+from groundstation.client.vehicle import f32, wire_value
+from tests.harness.stack import STORE, kill9, running, start_fw, stop, store_warnings, temporaries
 
-STORE = "p.params"  # the file tests.stack.start_fw passes as --params
-DFA = "DEBUG_FLOAT_ARRAY"
-
-
-def kill9(fw: Fw) -> None:
-    """SIGKILL the firmware (no handler, no cleanup, no final save) and reap it."""
-    os.kill(fw.proc.pid, signal.SIGKILL)
-    fw.proc.wait(timeout=5)
-    assert fw.proc.returncode == -signal.SIGKILL
-
-
-@contextmanager
-def running(tmp: Path, plant_port: int | None = None) -> Iterator[Fw]:
-    """A firmware started on ``tmp`` (its store is ``tmp/p.params``), always stopped after."""
-    fw = start_fw(tmp, plant_port)
-    try:
-        yield fw
-    finally:
-        stop(fw.proc)
-
-
-def temporaries(d: Path) -> list[Path]:
-    """Temporary files of an atomic write of the store (``.p.params.<random>.tmp``)."""
-    return sorted(d.glob(f".{STORE}.*.tmp"))
-
-
-def store_warnings(fw: Fw) -> list[str]:
-    """What the firmware said about its parameter store on start (nothing, when it is sound)."""
-    return [ln for ln in fw.stderr.read_text().splitlines()
-            if ln.startswith("fcu: ") and ("param" in ln or STORE in ln)
-            and not ln.startswith("fcu: sysid")]
+pytestmark = pytest.mark.usefixtures("no_process_left")
 
 
 def param_set_msg(name: str, value: float) -> M.MAVLink_param_set_message:
@@ -77,63 +43,6 @@ def param_set_msg(name: str, value: float) -> M.MAVLink_param_set_message:
                                            int32_to_wire(int(value)), MAV_PARAM_TYPE_INT32)
     return M.MAVLink_param_set_message(1, 1, name.encode("ascii"), float(value),
                                        MAV_PARAM_TYPE_REAL32)
-
-
-def maneuver_time(c: VehicleClient, t_min: float, timeout: float = 20.0) -> float:
-    """Wait until the maneuver clock (telemetry row 'maneuver', field 0) passes ``t_min``."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        for m in c.recv(0.05):
-            if m.get_type() == DFA and m.name.rstrip("\0") == "maneuver" and m.data[0] >= t_min:
-                return float(m.data[0])
-    raise AssertionError(f"the maneuver clock never reached {t_min} s")
-
-
-def positions(c: VehicleClient, seconds: float) -> list[tuple[float, float, float]]:
-    out = []
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        out += [(m.x, m.y, m.z) for m in c.recv(0.05) if m.get_type() == "LOCAL_POSITION_NED"]
-    return out
-
-
-# -- 1. kill -9 mid-flight, restart ------------------------------------------------------
-BEFORE_ARM = {"YAW_AMP": 0.15, "HOME_LAT_E7": 473977999, "HOME_ALT": 500.5,
-              "LIM_THR_MAX": 55.0, "MAN_C4": 0.45}
-IN_FLIGHT = {"HOME_ALT": 501.25, "YAW_BIAS": 0.05, "HOME_LON_E7": 85456001}
-
-
-def test_kill9_mid_flight_restart_keeps_parameters_and_flies(tmp_path):
-    ok = M.MAV_RESULT_ACCEPTED
-    with flying_stack(tmp_path) as fw:
-        with fw.client() as c:
-            for name, value in BEFORE_ARM.items():
-                assert c.param_set(name, value)[0], name
-            assert c.set_message_interval(M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY, 20000) == ok
-            assert c.arm() == ok and c.start() == ok
-            maneuver_time(c, 1.0)  # flying
-            for name, value in IN_FLIGHT.items():  # parameters the maneuver does not lock
-                assert c.param_set(name, value)[0], name
-            maneuver_time(c, 2.0)
-        kill9(fw)
-        want = {n: wire_value(n, v) for n, v in {**BEFORE_ARM, **IN_FLIGHT}.items()}
-        stored = read_params(fw.dir / STORE)
-        assert {n: stored[n] for n in want} == want
-
-        # same --params file, same plant (the bridge switches to the new firmware's address)
-        with running(fw.dir, fw.plant_port) as fw2, fw2.client() as c:
-            assert store_warnings(fw2) == []
-            assert positions(c, 1.0), "no plant state reached the restarted firmware"
-            got = c.param_list()
-            assert {n: got[n] for n in want} == want
-            assert got == stored  # the whole table, not only what was set
-            assert c.set_message_interval(M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY, 20000) == ok
-            assert c.arm() == ok, c.last_reason
-            assert c.start() == ok, c.last_reason
-            maneuver_time(c, 1.0)  # it flies again
-            track = positions(c, 0.5)
-            assert len(track) > 1 and track[0] != track[-1], "the vehicle does not move"
-            assert c.disarm() == ok
 
 
 # -- 2a. kill -9 inside a save (fault hook) ------------------------------------------------
@@ -243,40 +152,3 @@ def test_kill9_at_random_while_saving_never_corrupts_the_store(tmp_path):
     print(f"seed {seed}: {done} kills, {killed_mid_save} inside a save")
 
 
-def test_fault_hook_is_off_without_the_variable(tmp_path, monkeypatch):
-    """The hook costs nothing when unset and ignores a value that is not a positive number."""
-    from fcu.mavlink.params_file import _fault_save_stall, write_params
-
-    for v in ("", "0", "-1", "nan", "inf", "x"):
-        monkeypatch.setenv(FAULT_SAVE_STALL_ENV, v)
-        assert _fault_save_stall() == 0.0, v
-    monkeypatch.setenv(FAULT_SAVE_STALL_ENV, "0.2")
-    assert _fault_save_stall() == 0.2
-    t = time.monotonic()
-    write_params(tmp_path / STORE, {"YAW_AMP": 0.5})
-    assert time.monotonic() - t >= 0.2
-    assert read_params(tmp_path / STORE) == {"YAW_AMP": 0.5}
-    assert temporaries(tmp_path) == []
-
-
-def _processes_using(path: Path) -> list[str]:
-    """Command lines of live (non-zombie) processes that name ``path``."""
-    out = []
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            cmd = Path(f"/proc/{d}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-            state = Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if str(path) in cmd and state != "Z":
-            out.append(f"{d}: {cmd}")
-    return out
-
-
-@pytest.fixture(autouse=True)
-def _no_process_left(tmp_path):
-    """Every process a test started (they all name a path under tmp_path) is gone after it."""
-    yield
-    assert _processes_using(tmp_path) == []

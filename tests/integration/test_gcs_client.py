@@ -1,15 +1,15 @@
-"""The ground station against the real firmware process (and the real plant bridge): parameters,
-arming, the maneuver, recording. Every program runs as its own OS process, as in the field.
+"""The ground station against the real firmware process, with no plant: parameters (gcs param
+list/get/set/save/load, gcs upload, the client API) and arming. Every program runs as its own OS
+process, as in the field.
 
-The gcs commands run as ``python -m groundstation.cli``.
+The gcs commands run as ``python -m groundstation.cli``. With the plant bridge (the maneuver,
+recording): tests/e2e/test_gcs_client.py.
 """
 
 from __future__ import annotations
 
 import io
-import math
 import struct
-import subprocess
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,19 +18,14 @@ import pytest
 
 from fcu.mavlink.params_file import read_params, write_params
 from fcu.params import BY_NAME, PARAMS
-from groundstation.analysis import telemetry
 from groundstation.client.vehicle import (
     ClientError,
-    VehicleClient,
     decode_param_value,
     f32,
     format_value,
     wire_value,
 )
-from tests.stack import GCS, ROOT, Fw, env, flying_stack, free_port, start_fw, stop
-
-ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
-
+from tests.harness.stack import ARMED, ROOT, Fw, free_port, run_gcs, start_fw, stop
 
 
 @pytest.fixture(scope="module")
@@ -41,14 +36,6 @@ def fw(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Fw]:
         yield f
     finally:
         stop(f.proc)
-
-
-def heartbeat(fw: Fw) -> object:
-    """The vehicle's current HEARTBEAT (asked for with MAV_CMD_REQUEST_MESSAGE)."""
-    with fw.client() as c:
-        c.command(512, 0.0, timeout=0.5)  # MAV_CMD_REQUEST_MESSAGE(HEARTBEAT)
-        c.recv(0.05)
-        return c.last_heartbeat or c.wait_heartbeat(3.0)
 
 
 def listed(out: str) -> dict[str, str]:
@@ -117,9 +104,8 @@ def test_param_bad_input_is_exit_2_and_sends_nothing(fw: Fw) -> None:
 
 
 def test_no_vehicle_is_exit_1() -> None:
-    r = subprocess.run([*GCS, "param", "get", "MAN_C1", "--connect",
-                        f"127.0.0.1:{free_port()}", "--timeout", "0.6"],
-                       capture_output=True, text=True, timeout=20, cwd=ROOT, env=env())
+    r = run_gcs("param", "get", "MAN_C1", "--connect", f"127.0.0.1:{free_port()}", "--timeout",
+                "0.6", timeout=20, cwd=ROOT)
     assert r.returncode == 1
     assert r.stderr.startswith("gcs: error: no PARAM_VALUE for MAN_C1"), r.stderr
 
@@ -195,54 +181,10 @@ def test_client_api(fw: Fw) -> None:
     assert format_value(f32(20.0)) == "20" and format_value(f32(0.1)) == "0.1"
 
 
-def test_param_list_rerequests_missing_indices() -> None:
-    """A vehicle whose list stream loses every third PARAM_VALUE: the client fills the gaps
-    with PARAM_REQUEST_READ by index (as the parameter protocol recommends)."""
-    import threading
-
-    from pymavlink.dialects.v20 import common as mavlink
-
-    from fcu.mavlink.link import UdpLink
-
-    vehicle = UdpLink(("127.0.0.1", 0), sysid=1, compid=1)
-    names = [f"P{i}" for i in range(30)]
-    reads: list[int] = []
-    done = threading.Event()
-
-    def value(i: int) -> mavlink.MAVLink_param_value_message:
-        return mavlink.MAVLink_param_value_message(names[i].encode(), float(i), 9, len(names), i)
-
-    def serve() -> None:
-        import select
-
-        while not done.is_set():
-            select.select([vehicle.sock], [], [], 0.02)
-            for msg, addr in vehicle.recv():
-                if msg.get_type() == "PARAM_REQUEST_LIST":
-                    for i in range(len(names)):
-                        if i % 3:
-                            vehicle.send(value(i), addr)
-                elif msg.get_type() == "PARAM_REQUEST_READ":
-                    reads.append(msg.param_index)
-                    vehicle.send(value(msg.param_index), addr)
-
-    th = threading.Thread(target=serve, daemon=True)
-    th.start()
-    try:
-        with VehicleClient("127.0.0.1", vehicle.address[1]) as c:
-            got = c.param_list(3.0)
-    finally:
-        done.set()
-        th.join(2)
-        vehicle.close()
-    assert got == {n: float(i) for i, n in enumerate(names)}
-    assert sorted(reads) == list(range(0, len(names), 3))
-
-
 def test_arm_start_without_plant_stop(fw: Fw) -> None:
     r = fw.gcs("arm")
     assert (r.returncode, r.stdout.strip()) == (0, "arm: ACCEPTED (armed)"), r.stderr
-    assert heartbeat(fw).base_mode & ARMED
+    assert fw.heartbeat().base_mode & ARMED
 
     r = fw.gcs("start")
     assert r.returncode == 1
@@ -250,65 +192,4 @@ def test_arm_start_without_plant_stop(fw: Fw) -> None:
 
     r = fw.gcs("stop")
     assert r.returncode == 0 and r.stdout.startswith("stop: ACCEPTED"), r.stdout + r.stderr
-    assert not heartbeat(fw).base_mode & ARMED
-
-
-# -- with the plant -------------------------------------------------------------------------
-@pytest.fixture
-def flying(tmp_path: Path) -> Iterator[Fw]:
-    """A firmware in lockstep with the plant bridge."""
-    with flying_stack(tmp_path) as f_w:
-        yield f_w
-
-
-def test_arm_start_record_stop_with_the_plant(flying: Fw, tmp_path: Path) -> None:
-    fw = flying
-    assert fw.gcs("arm").returncode == 0
-    out = tmp_path / "rec"
-    rec = subprocess.Popen([*GCS, "record", "--out", str(out), "--duration", "1.5", "--rate",
-                            "100", "--connect", f"127.0.0.1:{fw.port}"], stdout=subprocess.PIPE,
-                           stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env())
-    try:
-        line = rec.stderr.readline()  # printed once the stream is set up
-        assert line.startswith("gcs: recording at 100 Hz"), line + rec.stderr.read()
-        r = fw.gcs("start")
-        assert (r.returncode, r.stdout.strip()) == (0, "start: ACCEPTED (maneuver started)"), \
-            r.stdout + r.stderr
-        stdout, stderr = rec.communicate(timeout=15)
-    finally:
-        stop(rec)
-    assert rec.returncode == 0, stdout + stderr
-    assert stdout.startswith("recorded ")
-
-    cols = telemetry.read_csv(out / "telemetry.csv")  # checks the header is COLUMNS
-    assert list(cols) == list(telemetry.COLUMNS)
-    t = cols["t"]
-    assert len(t) >= 10
-    assert all(b > a for a, b in zip(t, t[1:]))
-    assert len(t) >= 0.8 * 100 * (t[-1] - t[0])  # 100 rows per simulated second
-    assert t[0] < 0.05  # recording started before the maneuver did
-    assert math.dist((cols["x"][0], cols["y"][0], cols["z"][0]), (0.0, 0.0, 0.5)) < 0.02
-    assert all(math.isfinite(cols[c][i]) for c in cols for i in range(len(t)))
-
-    from pymavlink import mavutil
-
-    log = mavutil.mavlink_connection(str(out / "flight.tlog"))
-    types: dict[str, int] = {}
-    while (m := log.recv_match()) is not None:
-        types[m.get_type()] = types.get(m.get_type(), 0) + 1
-    log.close()
-    assert types.get("DEBUG_FLOAT_ARRAY", 0) >= len(t)
-    assert types.get("HEARTBEAT", 0) >= 1 and types.get("LOCAL_POSITION_NED", 0) >= 1
-
-    r = fw.gcs("stop")
-    assert r.returncode == 0 and r.stdout.startswith("stop: ACCEPTED"), r.stdout + r.stderr
-    assert "maneuver stopped" in r.stdout
-    assert not heartbeat(fw).base_mode & ARMED
-
-
-def test_record_without_a_maneuver_writes_the_tlog_and_fails(flying: Fw, tmp_path: Path) -> None:
-    out = tmp_path / "idle"
-    r = flying.gcs("record", "--out", str(out), "--duration", "0.5")
-    assert r.returncode == 1
-    assert "gcs: warning: no maneuver telemetry received" in r.stderr
-    assert (out / "flight.tlog").stat().st_size > 0 and not (out / "telemetry.csv").exists()
+    assert not fw.heartbeat().base_mode & ARMED

@@ -1,17 +1,16 @@
 """The flyability check of a parameter-defined path (fcu.reference.flyability, fcu.params
 .path_flyability): feed-forward tilt, thrust and f_z demand against the limits, checked against
-closed forms; applied by the start command (COMMAND_ACK DENIED with the reason) and by the
-scenario loader. The paper scenario and the square are accepted."""
+closed forms; applied by the start command (FirmwareCore: the reason) and by the scenario loader.
+The paper scenario and the square are accepted. The start command of the firmware process
+(COMMAND_ACK DENIED with the reason): tests/e2e/test_flyability.py."""
 
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from pymavlink.dialects.v20 import common as M
 
 from fcu.modules.core import FirmwareCore
 from fcu.modules.navigator.param_path import (
@@ -23,7 +22,6 @@ from fcu.reference.flyability import flyability_problem, worst_demand
 from fcu.reference.path import Axis, Path, Term
 from fcu.reference.profiles import SpeedProfile
 from sim_bridge.scenario import ScenarioError, load_scenario
-from tests.stack import flying_stack
 
 G = 9.8
 
@@ -103,22 +101,3 @@ def test_scenario_with_an_unflyable_path_is_refused(tmp_path, paper_toml):
     with pytest.raises(ScenarioError) as ei:
         load_scenario(str(f))
     assert ei.value.field == "path" and "LIM_TILT" in str(ei.value)
-
-
-def test_fcu_start_denied_with_the_reason_and_the_flying_path_is_kept(tmp_path):
-    with flying_stack(tmp_path) as fw, fw.client() as c:
-        assert c.param_set("SPD_AMP", 3.0)[0]  # accepted while disarmed: checked at start
-        assert c.arm() == 0
-        assert c.start() == M.MAV_RESULT_DENIED
-        assert any(t.startswith("start refused: the path needs a tilt") for t in c.statustexts)
-        assert c.param_set("SPD_AMP", 0.2)[0]
-        assert c.start() == 0
-        ok, echoed, reason = c.param_set("SPD_AMP", 3.0)  # locked while the maneuver runs
-        assert not ok and echoed == pytest.approx(0.2) and "while the maneuver runs" in reason
-        end = time.monotonic() + 3.0
-        vs = []
-        while time.monotonic() < end and len(vs) < 5:
-            vs += [m.value for m in c.recv(0.05) if m.get_type() == "NAMED_VALUE_FLOAT"
-                   and m.name.rstrip("\0") == "v_s"]
-        assert len(vs) == 5 and all(0.0 <= v < 0.5 for v in vs) and vs[-1] > 0.0  # 0.2 m/s
-        assert c.disarm() == 0

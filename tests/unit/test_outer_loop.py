@@ -12,7 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
@@ -286,8 +286,7 @@ def test_lyapunov_derivative_with_adaptation(case, k, k_hat):
     ot, _, vs, _ = _terms(path, sp, r, v, rho, t, c1, c2)
     psi, p = 0.4, 0.05
     u, phi_d, theta_d, flags = attitude_planner(ot.mu_d, psi, k_hat, G, WIDE)
-    if flags:
-        return  # guards active: (3.2) no longer holds exactly
+    assume(not flags)  # guards active: (3.2) no longer holds exactly
     Re3 = R_np(phi_d, theta_d, psi) @ E3
     mu = k * u * Re3 - G * E3
     rho_dot = vs - w_s
@@ -366,7 +365,6 @@ def test_thrust_guards():
 # --------------------------------------------------------------------------------------------
 # k_hat law (3.11) with projection
 # --------------------------------------------------------------------------------------------
-
 
 
 @SETTINGS

@@ -1,15 +1,10 @@
 """The MAVLink parameter protocol (fcu.modules.gcs.param_server) and the .params file format
-(fcu.mavlink.params_file): unit tests with a recording send(), and end-to-end tests over real UDP
-sockets on 127.0.0.1 with pymavlink-encoded MAVLink 2 frames."""
+(fcu.mavlink.params_file): unit tests with a recording send(). The tests over real UDP sockets on
+127.0.0.1 with pymavlink-encoded MAVLink 2 frames: tests/integration/test_param_server.py."""
 
 from __future__ import annotations
 
 import math
-import select
-import struct
-import threading
-import time
-from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -20,75 +15,17 @@ from pymavlink.dialects.v20 import common as mavlink
 from fcu import params as P
 from fcu.mavlink.link import UdpLink
 from fcu.mavlink.params_file import (
-    MAV_PARAM_TYPE_INT32,
-    MAV_PARAM_TYPE_REAL32,
     format_params,
     read_params,
     write_params,
 )
-from fcu.mavlink.text import f32, int32_to_wire, statustext_messages, wire_to_int32
+from fcu.mavlink.text import f32, int32_to_wire, statustext_messages
 from fcu.modules.gcs.param_server import ParamServer
 from fcu.modules.navigator.param_path import table_problem
-
-INT32, REAL32 = MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32
-COUNT = len(P.PARAMS)
-INDEX = {p.name: i for i, p in enumerate(P.PARAMS)}
-SENTINEL = "MAN_KAPPA3"  # read after a request to know its answers are complete; never set here
+from tests.harness.params import COUNT, INT32, REAL32, plist, pread, pset, statustexts, values_of
 
 
 # -- helpers ---------------------------------------------------------------------------------
-def wire(name: str, value: float) -> float:
-    """The param_value field for ``name``: bytewise for INT32 parameters, plain for REAL32."""
-    return int32_to_wire(int(value)) if P.BY_NAME[name].kind == "i" else float(value)
-
-
-def ptype(name: str) -> int:
-    return INT32 if P.BY_NAME[name].kind == "i" else REAL32
-
-
-def pset(name: str | bytes, value: float, typ: int, ts: int = 1,
-         tc: int = 1) -> mavlink.MAVLink_param_set_message:
-    pid = name.encode("ascii") if isinstance(name, str) else name
-    return mavlink.MAVLink_param_set_message(ts, tc, pid, value, typ)
-
-
-def pread(name: str | bytes = b"", index: int = -1, ts: int = 1,
-          tc: int = 1) -> mavlink.MAVLink_param_request_read_message:
-    pid = name.encode("ascii") if isinstance(name, str) else name
-    return mavlink.MAVLink_param_request_read_message(ts, tc, pid, index)
-
-
-def plist(ts: int = 1, tc: int = 1) -> mavlink.MAVLink_param_request_list_message:
-    return mavlink.MAVLink_param_request_list_message(ts, tc)
-
-
-def decoded_value(m) -> float:
-    """A received PARAM_VALUE's value (INT32 decoded bytewise)."""
-    return wire_to_int32(m.param_value) if m.param_type == INT32 else m.param_value
-
-
-def statustexts(msgs) -> list[str]:
-    """Reassemble the STATUSTEXTs among ``msgs`` (id 0: single; else chunks until a short one)."""
-    out, parts = [], {}
-    for m in msgs:
-        if m.get_type() != "STATUSTEXT":
-            continue
-        assert m.severity == mavlink.MAV_SEVERITY_WARNING
-        if m.id == 0:
-            out.append(m.text)
-            continue
-        parts.setdefault(m.id, []).append((m.chunk_seq, m.text))
-        if len(m.text) < 50:
-            chunks = sorted(parts.pop(m.id))
-            assert [s for s, _ in chunks] == list(range(len(chunks)))
-            out.append("".join(t for _, t in chunks))
-    return out
-
-
-def values_of(msgs) -> list:
-    return [m for m in msgs if m.get_type() == "PARAM_VALUE"]
-
-
 class Recorder:
     """A fake send(): records (msg, addr), per tick if asked."""
 
@@ -122,123 +59,7 @@ def through_wire(msg):
     return out[0]
 
 
-# -- real UDP: a firmware pump thread and a client -------------------------------------------
-class Firmware:
-    """A UdpLink + ParamServer, pumped by a background thread until stopped."""
-
-    def __init__(self, store: Path, **kw) -> None:
-        self.link = UdpLink(("127.0.0.1", 0), sysid=1, compid=1)
-        self.changes: list[dict[str, float]] = []
-        self.server = ParamServer(store, 1, 1, self.link.send, on_change=self.changes.append,
-                                  check=table_problem, **kw)
-        self.stop = threading.Event()
-        self.errors: list[BaseException] = []
-        self.thread = threading.Thread(target=self._pump, daemon=True)
-        self.thread.start()
-
-    def _pump(self) -> None:
-        try:
-            while not self.stop.is_set():
-                select.select([self.link.sock], [], [], 0.001)
-                now = time.monotonic()
-                for msg, addr in self.link.recv(now):
-                    self.server.handle(msg, addr, now)
-                self.server.tick(now)
-        except BaseException as e:  # noqa: BLE001 - reported by close()
-            self.errors.append(e)
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(2.0)
-        self.link.close()
-        assert not self.errors, self.errors
-
-
-class Client:
-    """The ground station side: a second UdpLink (sysid 255) talking to the firmware."""
-
-    def __init__(self, fw: Firmware) -> None:
-        self.link = UdpLink(("127.0.0.1", 0), remote=fw.link.address, sysid=255, compid=190)
-
-    def send(self, msg) -> None:
-        assert self.link.send(msg)
-
-    def collect(self, until: Callable[[list], bool], timeout: float = 3.0) -> list:
-        out: list = []
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            select.select([self.link.sock], [], [], 0.01)
-            out += [m for m, _ in self.link.recv()]
-            if until(out):
-                return out
-        raise AssertionError(f"timed out; got {[m.get_type() for m in out]}")
-
-    def exchange(self, msg) -> list:
-        """Send ``msg`` then a read of SENTINEL; return everything answered before the
-        sentinel's PARAM_VALUE (the server answers in order)."""
-        self.send(msg)
-        self.send(pread(SENTINEL))
-
-        def done(out: list) -> bool:
-            return any(m.get_type() == "PARAM_VALUE" and m.param_id == SENTINEL for m in out)
-
-        out = self.collect(done)
-        i = next(i for i, m in enumerate(out)
-                 if m.get_type() == "PARAM_VALUE" and m.param_id == SENTINEL)
-        return out[:i]
-
-    def close(self) -> None:
-        self.link.close()
-
-
-@pytest.fixture
-def fw(tmp_path: Path) -> Iterator[Firmware]:
-    f = Firmware(tmp_path / "store" / "params.params")
-    yield f
-    f.close()
-
-
-@pytest.fixture
-def client(fw: Firmware) -> Iterator[Client]:
-    c = Client(fw)
-    yield c
-    c.close()
-
-
-def expected_value(name: str) -> float:
-    p = P.BY_NAME[name]
-    return int(p.default) if p.kind == "i" else f32(p.default)
-
-
 # -- list ------------------------------------------------------------------------------------
-def full_list(client: Client) -> list:
-    client.send(plist())
-    return client.collect(lambda out: len(values_of(out)) >= COUNT)
-
-
-def test_list_over_udp_has_every_index_once(client: Client) -> None:
-    msgs = values_of(full_list(client))
-    assert sorted(m.param_index for m in msgs) == list(range(COUNT))
-    assert all(m.param_count == COUNT for m in msgs)
-    for m in msgs:
-        p = P.PARAMS[m.param_index]
-        assert m.param_id == p.name
-        assert m.param_type == ptype(p.name)
-        assert decoded_value(m) == expected_value(p.name)
-
-
-def test_two_clients_list_at_once(fw: Firmware, client: Client) -> None:
-    other = Client(fw)
-    try:
-        client.send(plist())
-        other.send(plist(0, 0))  # broadcast target
-        for c in (client, other):
-            msgs = values_of(c.collect(lambda out: len(values_of(out)) >= COUNT))
-            assert sorted(m.param_index for m in msgs) == list(range(COUNT))
-    finally:
-        other.close()
-
-
 def test_list_is_paced_by_tick() -> None:
     s, rec = server(burst=10, interval=0.002)
     assert s.handle(plist(), "A", 0.0)
@@ -286,22 +107,6 @@ def test_requests_for_other_targets_are_not_handled() -> None:
 
 
 # -- read ------------------------------------------------------------------------------------
-def test_read_by_name_index_and_unknown(client: Client) -> None:
-    out = client.exchange(pread("MAN_C2"))
-    (m,) = out
-    assert (m.param_id, m.param_index, m.param_count) == ("MAN_C2", INDEX["MAN_C2"], COUNT)
-    assert m.param_value == f32(0.8) and m.param_type == REAL32
-
-    out = client.exchange(pread(b"IGNORED", INDEX["SPD_MODE"]))
-    (m,) = out
-    assert m.param_id == "SPD_MODE" and m.param_type == INT32 and decoded_value(m) == 1
-
-    out = client.exchange(pread("NO_SUCH_PARAM"))
-    assert values_of(out) == [] and statustexts(out) == ["unknown parameter NO_SUCH_PARAM"]
-    out = client.exchange(pread(b"", COUNT + 7))
-    assert values_of(out) == [] and statustexts(out) == [f"unknown parameter index {COUNT + 7}"]
-
-
 def test_read_16_char_name_without_nul() -> None:
     s, rec = server()
     assert s.handle(through_wire(pread(b"ABCDEFGHIJKLMNOP")), "A", 0.0)
@@ -312,91 +117,6 @@ def test_read_16_char_name_without_nul() -> None:
 
 
 # -- set -------------------------------------------------------------------------------------
-def test_set_accepted_echoes_and_persists(fw: Firmware, client: Client) -> None:
-    out = client.exchange(pset("MAN_C1", 0.3, REAL32))
-    (m,) = out  # the echo, and no STATUSTEXT
-    assert m.param_id == "MAN_C1" and m.param_index == INDEX["MAN_C1"]
-    assert m.param_value == f32(0.3) and m.param_type == REAL32
-    assert fw.server.get("MAN_C1") == f32(0.3)
-    assert fw.changes and fw.changes[-1]["MAN_C1"] == f32(0.3)
-    stored = read_params(fw.server.store_path)
-    assert stored["MAN_C1"] == f32(0.3)
-    assert stored == fw.server.values
-    text = fw.server.store_path.read_text()
-    assert text.startswith("# Onboard parameters for Vehicle 1\n#\n# Stack: PX4 Pro\n")
-    assert f"1\t1\tMAN_C1\t{f32(0.3)!r}\t9\n" in text
-    assert "1\t1\tSPD_MODE\t1\t6\n" in text
-
-
-REFUSALS = [
-    ("MAN_C1", 99.0, REAL32, "MAN_C1: 99 is outside [0.001, 50]"),
-    ("MAN_C1", math.nan, REAL32, "MAN_C1: nan is not a finite number"),
-    ("MAN_C1", math.inf, REAL32, "MAN_C1: inf is not a finite number"),
-    ("MAN_C1", -math.inf, REAL32, "MAN_C1: -inf is not a finite number"),
-    ("MAN_C1", int32_to_wire(1), INT32,
-     "MAN_C1: param_type INT32 refused, the parameter is REAL32"),
-    ("SPD_MODE", 0.0, REAL32, "SPD_MODE: param_type REAL32 refused, the parameter is INT32"),
-    ("SPD_MODE", int32_to_wire(7), INT32, "SPD_MODE: 7 is outside [0, 1]"),
-    ("SPD_MODE", 0.0, 200, "SPD_MODE: param_type type 200 refused, the parameter is INT32"),
-    ("LIM_KHAT_MIN", 25.0, REAL32, "LIM_KHAT_MIN=25.0 must be below LIM_KHAT_MAX=20.0"),
-    ("LIM_KHAT_MAX", f32(0.02), REAL32, "must be below LIM_KHAT_MAX"),
-    ("LIM_THR_MAX", 0.0, REAL32, "LIM_THR_MIN=0.0 must be below LIM_THR_MAX=0.0"),
-]
-
-
-@pytest.mark.parametrize("name,value,typ,reason", REFUSALS)
-def test_set_refused_echoes_old_value(fw: Firmware, client: Client, name: str, value: float,
-                                      typ: int, reason: str) -> None:
-    before = fw.server.values
-    out = client.exchange(pset(name, value, typ))
-    (m,) = values_of(out)
-    assert m.param_id == name and m.param_index == INDEX[name] and m.param_type == ptype(name)
-    assert decoded_value(m) == before[name]
-    (text,) = statustexts(out)
-    assert reason in text
-    assert fw.server.values == before and fw.changes == []
-    assert not fw.server.store_path.exists()
-
-
-def test_set_unknown_name_gets_statustext_only(client: Client) -> None:
-    out = client.exchange(pset("NO_SUCH_PARAM", 1.0, REAL32))
-    assert values_of(out) == []
-    assert statustexts(out) == ["unknown parameter NO_SUCH_PARAM"]
-
-
-def test_path_whose_tangent_vanishes_is_refused(fw: Firmware, client: Client) -> None:
-    # without z's atan term the path is (cos 0.1rho, 2 sin 0.1rho, 1): tangent never vanishes
-    (m,) = client.exchange(pset("PTH_Z1_F", wire("PTH_Z1_F", 0), INT32))
-    assert decoded_value(m) == 0 and fw.server.get("PTH_Z1_F") == 0
-    # without y's too only x = cos(0.1 rho) remains: its tangent vanishes at rho = 0
-    out = client.exchange(pset("PTH_Y1_F", wire("PTH_Y1_F", 0), INT32))
-    (m,) = values_of(out)
-    assert decoded_value(m) == P.FUNCTION_CODES["sin"] and fw.server.get("PTH_Y1_F") == 2
-    (text,) = statustexts(out)  # longer than one STATUSTEXT: sent in chunks
-    assert text.startswith("PTH_Y1_F: |r_d^rho| may fall to 0 (near rho=0)")
-    assert "speed mode" in text
-    # in rate mode v_s does not divide by |r_d^rho|: the same path is accepted
-    (m,) = client.exchange(pset("SPD_MODE", wire("SPD_MODE", 0), INT32))
-    (m,) = client.exchange(pset("PTH_Y1_F", wire("PTH_Y1_F", 0), INT32))
-    assert decoded_value(m) == 0
-    # ...and going back to speed mode is refused
-    out = client.exchange(pset("SPD_MODE", wire("SPD_MODE", 1), INT32))
-    assert decoded_value(values_of(out)[0]) == 0 and "|r_d^rho|" in statustexts(out)[0]
-
-
-def test_int32_bytewise_round_trip(fw: Firmware, client: Client) -> None:
-    (m,) = client.exchange(pset("SPD_MODE", int32_to_wire(0), INT32))
-    assert m.param_type == INT32
-    assert struct.pack("<f", m.param_value) == struct.pack("<i", 0)
-    (m,) = client.exchange(pset("PTH_X2_F", int32_to_wire(5), INT32))
-    assert struct.pack("<f", m.param_value) == struct.pack("<i", 5)  # a float32 denormal
-    assert m.param_value != 5.0
-    (m,) = client.exchange(pread("PTH_X2_F"))
-    assert wire_to_int32(m.param_value) == 5
-    assert fw.server.get("PTH_X2_F") == 5 and type(fw.server.get("PTH_X2_F")) is int
-    assert read_params(fw.server.store_path)["PTH_X2_F"] == 5
-
-
 def test_set_same_value_again_is_accepted_even_when_locked() -> None:
     s, rec = server()
     s.locked = lambda name: "maneuver in progress" if name.startswith("PTH_") else None
@@ -432,14 +152,48 @@ def test_values_survive_a_restart(tmp_path: Path) -> None:
     assert s2.values == s.values
 
 
-def test_corrupt_store_keeps_defaults(tmp_path: Path) -> None:
+def _kept_aside(path: Path) -> list[Path]:
+    return sorted(path.parent.glob(path.name + ".bad-*"))
+
+
+def test_corrupt_store_keeps_defaults_reports_the_line_and_keeps_the_file(tmp_path: Path):
     path = tmp_path / "params.params"
     defaults = server()[0].values
     for data in (b"1\t1\tMAN_C1\tbanana\t9\n", b"\xff\xfe\x00garbage", b"MAN_C1 0.3\n"):
+        for old in _kept_aside(path):
+            old.unlink()
         path.write_bytes(data)
         s, _ = server(tmp_path)
         assert s.values == defaults
-        assert len(s.warnings) == 1 and f"{path}:1:" in s.warnings[0]
+        assert any(f"{path}:1:" in w for w in s.load_problems), s.load_problems
+        (aside,) = _kept_aside(path)
+        assert aside.read_bytes() == data  # the original, before any save
+        assert any(aside.name in w for w in s.load_problems)
+
+
+def test_one_bad_line_costs_that_line_only_and_nothing_a_user_set_is_lost(tmp_path: Path):
+    """The hostile probe's repro: a firmware-written store with the tabs of one line (MAN_C4)
+    turned into spaces. Every other entry is kept, the bad line is named, the file is kept
+    aside before the next save writes the store anew."""
+    path = tmp_path / "params.params"
+    first, _ = server(tmp_path)
+    for name, value in (("MAN_C1", 0.35), ("MAN_C4", 0.45), ("YAW_AMP", 0.2)):
+        assert first.set(name, value) is None
+    written = path.read_text()
+    line = next(ln for ln in written.splitlines() if "\tMAN_C4\t" in ln)
+    path.write_text(written.replace(line, line.replace("\t", " ")))
+    broken = path.read_bytes()
+    s, _ = server(tmp_path)
+    expected = dict(first.values, MAN_C4=f32(0.4))  # the default, the line was unusable
+    assert s.values == expected
+    bad = [w for w in s.load_problems if "MAN_C4" in w]
+    assert len(bad) == 1 and "tab-separated" in bad[0]
+    assert any("1 bad entry skipped, the sound ones kept" in w for w in s.load_problems)
+    assert s.set("MAN_C2", 0.9) is None  # the next save keeps every sound value
+    again, _ = server(tmp_path)
+    assert again.values == dict(expected, MAN_C2=f32(0.9)) and again.load_problems == []
+    (aside,) = _kept_aside(path)
+    assert aside.read_bytes() == broken
 
 
 def test_store_skips_bad_entries_and_rejects_an_invalid_table(tmp_path: Path) -> None:
@@ -447,15 +201,39 @@ def test_store_skips_bad_entries_and_rejects_an_invalid_table(tmp_path: Path) ->
     write_params(path, {"MAN_C1": 0.5, "NOT_A_PARAM": 1.0, "MAN_C2": 999.0, "SPD_MODE": 0})
     s, _ = server(tmp_path)
     assert s.get("MAN_C1") == 0.5 and s.get("SPD_MODE") == 0 and s.get("MAN_C2") == f32(0.8)
-    assert len(s.warnings) == 2
-    assert "NOT_A_PARAM" in s.warnings[0] and "MAN_C2: 999 is outside" in s.warnings[1]
+    problems = s.load_problems  # the summary first, then the entries
+    assert "2 bad entries skipped" in problems[0]
+    assert "NOT_A_PARAM" in problems[1] and "MAN_C2: 999 is outside" in problems[2]
     path.write_text("1\t1\tSPD_MODE\t1\t9\n")  # wrong type for an INT32 parameter
     s, _ = server(tmp_path)
-    assert s.get("SPD_MODE") == 1 and "expected INT32" in s.warnings[0]
+    assert s.get("SPD_MODE") == 1 and any("expected INT32" in w for w in s.load_problems)
     write_params(path, {"MAN_C1": 0.5, "LIM_KHAT_MIN": 30.0})  # each fine, together not
     s, _ = server(tmp_path)
     assert s.get("MAN_C1") == f32(0.25) and s.get("LIM_KHAT_MIN") == f32(0.02)
-    assert "rejected as a whole" in s.warnings[-1]
+    assert any("not a valid table" in w for w in s.load_problems)
+
+
+def test_a_failed_save_is_reported_before_the_echo_and_retried(tmp_path: Path) -> None:
+    """The store's folder becomes a file (as unwritable as an immutable folder): the change
+    is taken, the failure reported to on_store_error before the PARAM_VALUE echo, and the
+    next change retries; once it saves again that is reported too."""
+    folder = tmp_path / "store"
+    events: list = []
+    rec = Recorder()
+    s = ParamServer(folder / "params.params", 1, 1, lambda m, a: events.append(m),
+                    check=table_problem, on_store_error=events.append)
+    folder.write_text("not a folder")  # mkdir and write now fail
+    s.handle(pset(b"MAN_C1", 0.35, REAL32), "A", 0.0)
+    reason, echo = events
+    assert isinstance(reason, str) and reason.startswith("parameter store: could not save")
+    assert str(folder) in reason and echo.get_type() == "PARAM_VALUE"
+    assert s.get("MAN_C1") == f32(0.35) and s.save_error == reason
+    events.clear()
+    folder.unlink()  # writable again: the next change saves, and says so
+    assert s.set("MAN_C2", 0.9) is None
+    assert events == [None] and s.save_error is None
+    assert read_params(folder / "params.params")["MAN_C1"] == f32(0.35)
+    del rec
 
 
 # -- robustness ------------------------------------------------------------------------------

@@ -1,16 +1,16 @@
-"""Scenario files: the shipped paper scenario, and bad input refused with one clear error."""
+"""Scenario files: the shipped paper scenario, and bad input refused with one clear error (by
+the loader; by gcs simulate's command line: tests/integration/test_scenario.py)."""
 
 from __future__ import annotations
 
 import math
-import re
 
 import pytest
 
 from fcu import params as ptable
 from fcu.modules.navigator.param_path import path_from_params
 from sim_bridge.scenario import ScenarioError, builtin_names, load_scenario
-from tests.conftest import run_gcs
+from tests.harness.scenarios import BAD, write_scenario
 
 
 def test_paper_scenario_matches_section5():
@@ -45,31 +45,6 @@ def test_param_table_is_sound():
     assert md.count("\n") == len(ptable.PARAMS) + 2
 
 
-def _write(tmp_path, text):
-    f = tmp_path / "s.toml"
-    f.write_text(text)
-    return f
-
-
-BAD = [
-    # (substitution in paper.toml, field named in the error)
-    (("c1 = 0.25", "c1 = 0.25\nc9 = 1.0"), "controller.c9"),
-    (("[run]", "[rnu]"), "rnu"),
-    (("m = 2.0", "m = nan"), "vehicle.m"),
-    (("m = 2.0", "m = -2.0"), "vehicle.m"),
-    (("J = [0.005, 0.005, 0.005]\n\n[initial]", "J = [0.005, -0.005, 0.005]\n\n[initial]"),
-     "vehicle.J[1]"),
-    (("c2 = 0.8", "c2 = -0.8"), "controller.c2"),
-    (("kappa2 = 20.0", "kappa2 = inf"), "controller.kappa2"),
-    (("p = 0.05", "p = \"fast\""), "controller.p"),
-    (("mode = \"speed\"", "mode = \"warp\""), "speed.mode"),
-    (("f = \"atan\"", "f = \"sqrt\""), "path.z.terms[0].f"),
-    (("k_hat0 = 0.8", "k_hat0 = 0.0"), "controller.k_hat0"),
-    # r_d^rho vanishes: x = cos(rho) alone has zero tangent at rho = 0 (y, z constant)
-    (("terms = [{ f = \"sin\", a = 2.0, b = 0.1, c = 0.0 }]", "terms = []"), None),
-]
-
-
 @pytest.mark.parametrize("sub,field", BAD)
 def test_bad_scenario_field_is_named(tmp_path, paper_toml, sub, field):
     old, new = sub
@@ -79,7 +54,7 @@ def test_bad_scenario_field_is_named(tmp_path, paper_toml, sub, field):
         text = text.replace('terms = [{ f = "atan", a = 2.0, b = 0.2, c = 0.0 }]', "terms = []")
         field = "path"
     with pytest.raises(ScenarioError) as ei:
-        load_scenario(str(_write(tmp_path, text)))
+        load_scenario(str(write_scenario(tmp_path, text)))
     assert ei.value.field == field
 
 
@@ -87,48 +62,15 @@ def test_vanishing_tangent_reason(tmp_path, paper_toml):
     text = paper_toml.replace('terms = [{ f = "sin", a = 2.0, b = 0.1, c = 0.0 }]', "terms = []")
     text = text.replace('terms = [{ f = "atan", a = 2.0, b = 0.2, c = 0.0 }]', "terms = []")
     with pytest.raises(ScenarioError, match=r"r_d\^rho.*divides"):
-        load_scenario(str(_write(tmp_path, text)))
+        load_scenario(str(write_scenario(tmp_path, text)))
     # the same path is fine when v_s is a rate of rho (nothing divides by |r_d^rho|)
-    sc = load_scenario(str(_write(tmp_path, text.replace('mode = "speed"', 'mode = "rate"'))))
+    sc = load_scenario(str(write_scenario(tmp_path, text.replace('mode = "speed"',
+                                                                 'mode = "rate"'))))
     assert sc.params["SPD_MODE"] == 0
 
 
-@pytest.mark.parametrize("sub,field", [BAD[0], BAD[3], BAD[5], BAD[-1]])
-def test_cli_bad_scenario_exit2_one_line_no_output(tmp_path, paper_toml, sub, field):
-    old, new = sub
-    text = paper_toml.replace(old, new, 1)
-    if field is None:
-        text = text.replace('terms = [{ f = "atan", a = 2.0, b = 0.2, c = 0.0 }]', "terms = []")
-        field = "path"
-    f = _write(tmp_path, text)
-    out = tmp_path / "out"
-    r = run_gcs("simulate", str(f), "--out", str(out), "--duration", "1")
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1, r.stderr
-    assert re.search(rf"\b{re.escape(field)}\b", lines[0]), lines[0]
-    assert not out.exists()
-    assert r.stdout == ""
-
-
-def test_cli_unknown_scenario_and_bad_options(tmp_path):
-    out = tmp_path / "out"
-    r = run_gcs("simulate", "no-such-scenario", "--out", str(out))
-    assert r.returncode == 2 and "no-such-scenario" in r.stderr and not out.exists()
-    r = run_gcs("simulate", "paper", "--out", str(out), "--rate", "-5")
-    assert r.returncode == 2 and "--rate" in r.stderr and not out.exists()
-    r = run_gcs("simulate", "paper", "--out", str(out), "--duration", "nan")
-    assert r.returncode == 2 and "--duration" in r.stderr and not out.exists()
-    r = run_gcs("simulate", "paper", "--out", str(out), "--duration", "0.001", "--rate", "100")
-    assert r.returncode == 2 and "less than one step" in r.stderr and not out.exists()
-    bad = tmp_path / "broken.toml"
-    bad.write_text("[vehicle\nm = 2")
-    r = run_gcs("simulate", str(bad), "--out", str(out))
-    assert r.returncode == 2 and "TOML" in r.stderr and not out.exists()
-
-
 def test_docs_parameter_table_is_current():
-    from tests.conftest import ROOT
+    from tests.harness.stack import ROOT
 
     text = (ROOT / "docs" / "parameters.md").read_text()
     assert ptable.markdown_table() in text, "regenerate docs/parameters.md: gcs params --markdown"

@@ -1,16 +1,13 @@
 """How the processes ask to be run (fcu.platform.scheduling) and what keeps the real-time loop on
-time:
-CPU pinning, SCHED_FIFO when the OS allows it, a flood shed past the tick's deadline, and a
-start command that does not redo the path checks in the loop."""
+time, in process: priority 0 leaves the policy alone, lockstep vehicles take the CPUs in turn,
+a flood shed past the tick's deadline, and a start command that does not redo the path checks
+in the loop. Through processes: tests/integration and tests/e2e test_scheduling.py."""
 
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import time
 
-import pytest
 from pymavlink.dialects.v20 import common as M
 
 from fcu.mavlink.link import ALWAYS_DECODED, UdpLink
@@ -18,76 +15,12 @@ from fcu.modules.core import FirmwareCore
 from fcu.modules.navigator import param_path
 from fcu.platform.scheduling import set_realtime_priority
 from groundstation.launcher import lockstep_cpu
-from tests.conftest import ROOT
-from tests.stack import env, free_ports, stop
-
-
-def _fifo_allowed() -> bool:
-    r = subprocess.run([sys.executable, "-c", "import os; os.sched_setscheduler(0, "
-                        "os.SCHED_FIFO, os.sched_param(1))"], capture_output=True, timeout=20)
-    return r.returncode == 0
-
-
-def _wait_for(pred, timeout: float = 10.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.05)
-    return False
-
-
-def test_fcu_and_bridge_run_on_the_cpu_they_are_given(tmp_path):
-    cpu = max(os.sched_getaffinity(0))
-    plant, gcs, api = free_ports(3)
-    procs = [
-        subprocess.Popen([sys.executable, "-m", "sim_bridge.bridge", "--port", str(plant),
-                          "--cpu", str(cpu), "--quiet"], stdin=subprocess.DEVNULL,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env(), cwd=ROOT),
-        subprocess.Popen([sys.executable, "-m", "fcu.app", "--plant", f"127.0.0.1:{plant}",
-                          "--gcs-port", str(gcs), "--api-port", str(api), "--cpu", str(cpu),
-                          "--params", str(tmp_path / "p.params")], stdin=subprocess.DEVNULL,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env(), cwd=ROOT),
-    ]
-    try:
-        for p in procs:
-            assert _wait_for(lambda p=p: os.sched_getaffinity(p.pid) == {cpu})
-    finally:
-        for p in procs:
-            stop(p)
-    fcu_err = procs[1].stderr.read().decode()
-    assert f"on CPU {cpu}" in fcu_err, fcu_err
-
-
-@pytest.mark.skipif(not _fifo_allowed(), reason="this machine refuses SCHED_FIFO")
-def test_realtime_fcu_takes_the_fifo_priority_it_asks_for(tmp_path):
-    plant, gcs, api = free_ports(3)
-    p = subprocess.Popen([sys.executable, "-m", "fcu.app", "--mode", "realtime", "--plant",
-                          f"127.0.0.1:{plant}", "--gcs-port", str(gcs), "--api-port", str(api),
-                          "--rt-priority", "7", "--params", str(tmp_path / "p.params")],
-                         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE, env=env(), cwd=ROOT)
-    try:
-        assert _wait_for(lambda: os.sched_getscheduler(p.pid) == os.SCHED_FIFO)
-        assert os.sched_getparam(p.pid).sched_priority == 7
-    finally:
-        stop(p)
-    assert "SCHED_FIFO 7" in p.stderr.read().decode()
 
 
 def test_priority_zero_leaves_the_policy_alone():
     before = os.sched_getscheduler(0)
     assert set_realtime_priority(0) is None
     assert os.sched_getscheduler(0) == before
-
-
-@pytest.mark.parametrize("args", [("--cpu", "4096"), ("--rt-priority", "100"),
-                                  ("--rt-priority", "x"), ("--spin-us", "-1")])
-def test_bad_scheduling_options_exit_2(args):
-    r = subprocess.run([sys.executable, "-m", "fcu.app", *args], capture_output=True,
-                       text=True, timeout=20, cwd=ROOT, env=env())
-    lines = r.stderr.strip().splitlines()
-    assert r.returncode == 2 and args[0] in lines[-1], r.stderr
 
 
 def test_lockstep_vehicles_take_the_cpus_in_turn():

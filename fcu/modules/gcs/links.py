@@ -26,17 +26,36 @@ from fcu.modules.gcs.streams import StreamSchedule
 M = mavlink
 PEER_TIMEOUT_S = 10.0  # a ground station that says nothing for this long stops getting telemetry
 GCS_BATCH = 64  # datagrams read from one ground-station link per poll (a flood is shed)
+STREAM_BUDGET = 20_000.0  # telemetry datagrams per second one link sends at most
+STREAM_BURST = 2_000.0  # ... and at once
 
 
 @dataclass
 class GcsLink:
-    """One ground-station port: its UDP link and its telemetry schedule."""
+    """One ground-station port: its UDP link, its telemetry schedule, and the budget that
+    bounds its telemetry (a token bucket of STREAM_BUDGET datagrams/s): however many peers
+    talk and whatever intervals they ask for, streams never exceed it (answers to requests
+    and STATUSTEXT are not budgeted)."""
 
     link: UdpLink
     sched: StreamSchedule = field(default_factory=StreamSchedule)
+    tokens: float = STREAM_BURST
+    refilled: float = 0.0  # [s monotonic]
+    throttled: int = 0  # stream messages not sent for the budget
 
     def send(self, msg: M.MAVLink_message, addr: Addr) -> bool:
         return self.link.send(msg, addr)
+
+    def stream(self, msg: M.MAVLink_message, now: float) -> None:
+        """Send one telemetry message to every peer, within the budget."""
+        n = len(self.link.peers)
+        self.tokens = min(STREAM_BURST, self.tokens + (now - self.refilled) * STREAM_BUDGET)
+        self.refilled = now
+        if self.tokens < n:
+            self.throttled += 1
+            return
+        self.tokens -= n
+        self.link.send_to_peers(msg)
 
 
 class GroundStations:
