@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -185,43 +185,54 @@ def _parse_line(line: str) -> tuple[int, int, str, float, int]:
     return sysid, compid, name, int(value), ptype
 
 
-def parse_entries(text: str, source: str = "<string>") -> list[ParamEntry]:
-    """Parse ``.params`` text; ``source`` names it in errors (``source:line: reason``)."""
-    out: list[ParamEntry] = []
-    for lineno, raw in enumerate(text.splitlines(), start=1):
+def _scan(lines: Iterable[tuple[int, str | None]]) -> Iterator[tuple[int, ParamEntry | str]]:
+    """Each parameter line of ``lines`` ((line number, text or None if it is not UTF-8)) as
+    (line number, its entry, or the reason it is not one)."""
+    for lineno, raw in lines:
+        if raw is None:
+            yield lineno, "not UTF-8 text"
+            continue
         line = raw.strip()
         if not line or line.startswith("#"):
             continue
         try:
             sysid, compid, name, value, ptype = _parse_line(raw.rstrip("\r\n"))
         except ValueError as e:
-            raise ValueError(f"{source}:{lineno}: {e}") from None
-        out.append(ParamEntry(sysid, compid, name, value, ptype, lineno))
+            shown = line if len(line) <= 40 else line[:37] + "..."
+            yield lineno, f"{e}: {shown!r}"
+            continue
+        yield lineno, ParamEntry(sysid, compid, name, value, ptype, lineno)
+
+
+def parse_entries(text: str, source: str = "<string>") -> list[ParamEntry]:
+    """Parse ``.params`` text; ``source`` names it in errors (ValueError ``source:line:
+    reason`` on the first malformed line)."""
+    out: list[ParamEntry] = []
+    for lineno, e in _scan(enumerate(text.splitlines(), start=1)):
+        if isinstance(e, str):
+            raise ValueError(f"{source}:{lineno}: {e}")
+        out.append(e)
     return out
 
 
 def read_store(path: Path | str) -> tuple[list[ParamEntry], list[str]]:
     """Every sound parameter line of a ``.params`` file, and one problem (``path:line:
-    reason``) per line that is not: a malformed line costs that line only. Raises OSError if
-    the file cannot be read."""
+    reason: 'the line'``) per line that is not: a malformed line costs that line only. Raises
+    OSError if the file cannot be read."""
+    def decoded(data: bytes) -> Iterator[tuple[int, str | None]]:
+        for lineno, raw in enumerate(data.split(b"\n"), start=1):
+            try:
+                yield lineno, raw.decode("utf-8")
+            except UnicodeDecodeError:
+                yield lineno, None
+
     entries: list[ParamEntry] = []
     problems: list[str] = []
-    for lineno, raw in enumerate(Path(path).read_bytes().split(b"\n"), start=1):
-        try:
-            text = raw.decode("utf-8")
-        except UnicodeDecodeError:
-            problems.append(f"{path}:{lineno}: not UTF-8 text")
-            continue
-        line = text.strip()
-        if not line or line.startswith("#"):
-            continue
-        try:
-            sysid, compid, name, value, ptype = _parse_line(text.rstrip("\r"))
-        except ValueError as e:
-            shown = line if len(line) <= 40 else line[:37] + "..."
-            problems.append(f"{path}:{lineno}: {e}: {shown!r}")
-            continue
-        entries.append(ParamEntry(sysid, compid, name, value, ptype, lineno))
+    for lineno, e in _scan(decoded(Path(path).read_bytes())):
+        if isinstance(e, str):
+            problems.append(f"{path}:{lineno}: {e}")
+        else:
+            entries.append(e)
     return entries, problems
 
 
