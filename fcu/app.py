@@ -214,8 +214,10 @@ class Firmware:
         store (entries skipped at load, a save that failed), as PX4 reports a failed import."""
         link.send(self.heartbeat(), addr)
         texts = [(t, Severity.WARNING) for t in self.params.load_problems]
-        if self.params.save_error:
-            texts.append((self.params.save_error, Severity.ERROR))
+        if self.params.save_error:  # (worded apart from the error a failing set answers with)
+            texts.append((self.params.save_error.replace(
+                "parameter store: ", "parameter store: unsaved changes, the last save failed: ",
+                1), Severity.ERROR))
         for text, severity in texts:
             for m in self.gcs.statustext_messages(text, severity):
                 link.send(m, addr)
