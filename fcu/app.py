@@ -3,18 +3,19 @@
 (fcu.modules.plant_link), the ground-station links and servers (fcu.modules.gcs: commands,
 streams, parameters, missions) and the onboard logger (fcu.modules.logger).
 
-    fcu [--mode lockstep|realtime] [--rate HZ] [--plant HOST:PORT] [--bind ADDR]
-        [--gcs-port 14550] [--api-port 14540] [--sysid 1] [--params FILE] [--log-dir DIR]
-        [--plant-timeout S] [--gcs-timeout S] [--gcs-loss-action continue|hold|land]
-        [--signing-key FILE]
+    fcu [--mode lockstep|realtime] [--rate HZ] [--plant HOST:PORT] [--sysid 1] [--bind ADDR]
+        [--remote-host HOST] [--gcs-port 14550] [--api-port 14540+i] [--gcs-local-port 18570+i]
+        [--api-local-port 14580+i] [--params FILE] [--log-dir DIR] [--plant-timeout S]
+        [--gcs-timeout S] [--gcs-loss-action continue|hold|land] [--signing-key FILE] [--uid N]
 
-Links (all UDP, MAVLink 2, common dialect):
+Links (all UDP, MAVLink 2, common dialect); instance i = sysid - 1, as PX4 SITL numbers them:
   plant   sends HEARTBEAT (1 Hz wall) to the bridge at --plant; receives ODOMETRY, answers each
           with one HIL_ACTUATOR_CONTROLS (lockstep) or sends one per tick (real-time).
-  gcs/api bound to --gcs-port and --api-port, each answering whoever talks to it: HEARTBEAT
-          1 Hz, telemetry streams (fcu.modules.gcs.streams), the parameter protocol
-          (fcu.modules.gcs.param_server),
-          COMMAND_LONG (arm/disarm, mission start, set message interval, request message).
+  gcs     local 18570 + i, remote 14550 (QGroundControl listens there)
+  api     local 14580 + i, remote 14540 + i (MAVSDK listens there)
+          Each sends HEARTBEAT (1 Hz) and its telemetry streams (fcu.modules.gcs.streams) to its
+          remote port from boot, and answers whoever talks to its local port: the parameter
+          and mission protocols, COMMAND_LONG and COMMAND_INT (fcu.modules.gcs.commands).
 
 Lockstep: the plant owns time; the firmware's clock is the time_usec of the last state, and it
 runs exactly one control step per new state. Real-time: a fixed-rate loop on the wall clock
@@ -55,7 +56,7 @@ from fcu.mavlink.link import Addr, UdpLink
 from fcu.modules.core import FirmwareCore
 from fcu.modules.gcs import streams
 from fcu.modules.gcs.commands import CommandDispatcher
-from fcu.modules.gcs.links import GcsLink, GroundStations
+from fcu.modules.gcs.links import Endpoint, GcsLink, GroundStations, px4_endpoints
 from fcu.modules.gcs.missions import Missions
 from fcu.modules.gcs.param_server import ParamServer
 from fcu.modules.logger import Logger
@@ -121,7 +122,7 @@ class Firmware:
 
     def __init__(self, mode: str = "lockstep", rate: float = 500.0,
                  plant: Addr = ("127.0.0.1", 4560), bind: str = "127.0.0.1",
-                 gcs_ports: tuple[int, ...] = (14550, 14540), sysid: int = 1,
+                 endpoints: tuple[Endpoint, ...] | None = None, sysid: int = 1,
                  params_file: Path | None = None, log_dir: Path | None = None,
                  plant_timeout: float = PLANT_TIMEOUT_S, gcs_timeout: float = 0.0,
                  gcs_loss_action: str = "hold", signing_key: bytes | None = None,
@@ -147,8 +148,8 @@ class Firmware:
         self.last_row: tuple[float, ...] | None = None
         self.last_row_usec = 0
         self.logger = Logger(log_dir)
-        self.gcs = GroundStations(bind, gcs_ports, sysid, signing_key, greet=self._greet,
-                                  on_heard=self._gcs_heard)
+        self.gcs = GroundStations(endpoints or px4_endpoints(sysid - 1, bind), sysid,
+                                  signing_key, greet=self._greet, on_heard=self._gcs_heard)
         self.params_file = params_file
         self._boot()
         self.plant = NativePlantLink(UdpLink(bind=(bind, 0), remote=plant, sysid=sysid,
@@ -278,8 +279,6 @@ class Firmware:
         wall = time.monotonic()
         snap = None
         for g in self.gcs.links:
-            if not g.link.peers:
-                continue
             due = g.sched.due(self.fw_time, wall)
             if not due:
                 continue
@@ -506,10 +505,24 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--rate", type=rate_hz(), default=500.0, help="control rate [Hz]")
     ap.add_argument("--plant", type=hostport, default=("127.0.0.1", 4560),
                     help="the sim-bridge's HOST:PORT")
-    ap.add_argument("--bind", default="127.0.0.1", help="address every port binds to")
-    ap.add_argument("--gcs-port", type=udp_port("--gcs-port"), default=14550)
-    ap.add_argument("--api-port", type=udp_port("--api-port"), default=14540)
-    ap.add_argument("--sysid", type=sysid(), default=1)
+    ap.add_argument("--sysid", type=sysid(), default=1,
+                    help="MAVLink system id; instance i = sysid - 1 numbers the ports as PX4 "
+                         "SITL does (default 1)")
+    ap.add_argument("--bind", default="127.0.0.1", help="address the local ports bind to")
+    ap.add_argument("--remote-host", default="127.0.0.1", metavar="HOST",
+                    help="where the remote ports are (default 127.0.0.1)")
+    ap.add_argument("--gcs-port", type=udp_port("--gcs-port"), default=None, metavar="PORT",
+                    help="remote port of the ground-station link, where a ground station "
+                         "listens (default 14550, QGroundControl's)")
+    ap.add_argument("--api-port", type=udp_port("--api-port"), default=None, metavar="PORT",
+                    help="remote port of the API/offboard link (default 14540 + instance, "
+                         "MAVSDK's)")
+    ap.add_argument("--gcs-local-port", type=udp_port("--gcs-local-port"), default=None,
+                    metavar="PORT", help="local port of the ground-station link, which "
+                    "answers whoever talks to it (default 18570 + instance)")
+    ap.add_argument("--api-local-port", type=udp_port("--api-local-port"), default=None,
+                    metavar="PORT",
+                    help="local port of the API/offboard link (default 14580 + instance)")
     ap.add_argument("--params", type=Path, default=None,
                     help="parameter file (persisted; default parameters_sys<ID>.params)")
     ap.add_argument("--log-dir", type=Path, default=None, help="onboard log directory")
@@ -527,6 +540,20 @@ def build_parser() -> argparse.ArgumentParser:
                     help="real time: poll awake for the last US microseconds before each tick "
                          f"instead of sleeping (default {DEFAULT_SPIN_US:g}; 0 = always sleep)")
     return ap
+
+
+def _endpoints(args: argparse.Namespace) -> tuple[Endpoint, Endpoint]:
+    """The ground-station and API links: PX4 SITL's ports for the instance, as overridden."""
+    gcs, api = px4_endpoints(args.sysid - 1, args.bind, args.remote_host)
+
+    def port(default: Endpoint, local: int | None, remote: int | None) -> Endpoint:
+        return Endpoint(default.name, (args.bind, local if local is not None
+                                       else default.local[1]),
+                        (args.remote_host, remote if remote is not None
+                         else default.remote[1]))
+
+    return (port(gcs, args.gcs_local_port, args.gcs_port),
+            port(api, args.api_local_port, args.api_port))
 
 
 def _signing_key(path: Path | None) -> bytes | None:
@@ -551,13 +578,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fcu: error: {e}", file=sys.stderr)
         return 2
     params_file = args.params or Path(f"parameters_sys{args.sysid}.params")
+    endpoints = _endpoints(args)
     try:
-        fw = Firmware(args.mode, args.rate, args.plant, args.bind, (args.gcs_port, args.api_port),
-                      args.sysid, params_file, args.log_dir, plant_timeout=args.plant_timeout,
+        fw = Firmware(args.mode, args.rate, args.plant, args.bind, endpoints, args.sysid,
+                      params_file, args.log_dir, plant_timeout=args.plant_timeout,
                       gcs_timeout=args.gcs_timeout, gcs_loss_action=args.gcs_loss_action,
                       signing_key=key, uid=args.uid)
-    except OSError as e:
-        print(f"fcu: error: cannot open a port: {e}", file=sys.stderr)
+    except OSError as e:  # names the link and its port
+        print(f"fcu: error: {e.strerror or e}", file=sys.stderr)
         return 2
 
     fw.spin = args.spin_us / 1e6
@@ -570,7 +598,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     print(f"fcu: sysid {args.sysid}, {args.mode} at {args.rate:g} Hz, {fw.plant.describe()}, "
-          f"gcs {args.bind}:{args.gcs_port}, api {args.bind}:{args.api_port}, uid {fw.uid:#x}"
+          f"{endpoints[0].describe()}, {endpoints[1].describe()}, uid {fw.uid:#x}"
           + (", signing required" if key is not None else "")
           + (f", on CPU {args.cpu}" if args.cpu is not None else "")
           + (f", SCHED_FIFO {args.rt_priority}" if args.rt_priority and not fw.lockstep

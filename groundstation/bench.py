@@ -244,17 +244,18 @@ class _Reader(threading.Thread):
 
 
 def _realtime_stack(rate: float, out: Path, ports: list[int]) -> tuple[list, object]:
-    """Start a real-time bridge and firmware on ``ports`` (plant, gcs, api); returns (the
-    children, the firmware's)."""
+    """Start a real-time bridge and firmware on ``ports`` (plant, local gcs and api, remote gcs
+    and api); returns (the children, the firmware's)."""
     from groundstation.launcher import spawn
 
-    plant, gcs, api = ports
+    plant, gcs, api, gcs_remote, api_remote = ports
     bridge = spawn("sim-bridge", [
         "-m", "sim_bridge.bridge", "paper", "--port", str(plant), "--rate", f"{rate:g}",
         "--realtime", "--quiet", "--rt-priority", str(RT_PRIORITY)], out / "sim-bridge.log")
     fcu = spawn("fcu", [
         "-m", "fcu.app", "--mode", "realtime", "--rate", f"{rate:g}", "--plant",
-        f"127.0.0.1:{plant}", "--gcs-port", str(gcs), "--api-port", str(api),
+        f"127.0.0.1:{plant}", "--gcs-local-port", str(gcs), "--api-local-port", str(api),
+        "--gcs-port", str(gcs_remote), "--api-port", str(api_remote),
         "--params", str(out / "fcu.params"), "--log-dir", str(out / "logs"),
         "--rt-priority", str(RT_PRIORITY)], out / "fcu.log")
     return [bridge, fcu], fcu
@@ -330,7 +331,7 @@ def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
     from groundstation.client.vehicle import VehicleClient
     from groundstation.launcher import stop_children, wait_for_vehicle
 
-    ports = free_ports(3)
+    ports = free_ports(5)
     with tempfile.TemporaryDirectory(prefix="gcs-bench-") as d:
         out = Path(d)
         children: list = []
@@ -344,7 +345,7 @@ def realtime_jitter(rate: float, seconds: float) -> dict[str, float]:
                 for c in children:
                     c.check()
 
-            clients = [VehicleClient("127.0.0.1", port) for port in ports[1:]]
+            clients = [VehicleClient("127.0.0.1", port) for port in ports[1:3]]
             for c in clients:
                 wait_for_vehicle(c, alive)
             _fly_streaming(clients, alive)

@@ -10,11 +10,11 @@
     gcs record --out DIR [--duration S] [--rate HZ]
     gcs watch [--duration S]
 
-Common options: ``--connect HOST:PORT`` (the vehicle's ground-station port, default
-127.0.0.1:(14550 + sysid - 1), PX4's instance scheme), ``--sysid N`` (the vehicle's system
-id, default 1), ``--timeout S`` (how long
-to wait for the vehicle's answers; a parameter list gets the whole time, a single request or
-command a third of it per attempt, three attempts; default 3 s), ``--signing-key FILE`` (sign
+Common options (groundstation.link_options): ``--connect HOST:PORT`` (the vehicle's local
+ground-station port, default 127.0.0.1:(18570 + sysid - 1), as PX4 SITL numbers it),
+``--sysid N`` (the vehicle's system id, default 1), ``--timeout S`` (how long to wait for the
+vehicle's answers; a parameter list gets the whole time, a single request or command a third
+of it per attempt, three attempts; default 3 s), ``--signing-key FILE`` (sign
 everything sent with the MAVLink 2 key in FILE, 64 hexadecimal characters, as a vehicle started
 with ``fcu --signing-key`` requires for parameter writes, commands and mission uploads; a bad
 file is bad input, exit 2).

@@ -26,25 +26,37 @@ class ProcessDied(RuntimeError):
 class Cancelled(RuntimeError):
     """The flight was cancelled (Ctrl-C in the ground station)."""
 
-MAX_VEHICLES = 10  # api ports 14540 + i must stay below the gcs base port 14550
+MAX_VEHICLES = 10  # api remote ports 14540 + i must stay below the gcs remote port 14550
 
 
 @dataclass
 class Ports:
-    """UDP ports of one vehicle: the bridge's plant port, the firmware's gcs and api ports."""
+    """UDP ports of one vehicle, as PX4 SITL numbers them: the bridge's plant port, the
+    firmware's local ground-station and API ports (bound; this launcher talks to the local
+    ground-station port) and their remote ports (where QGroundControl and MAVSDK listen)."""
 
     plant: int = 4560
-    gcs: int = 14550
-    api: int = 14540
+    gcs: int = 18570
+    api: int = 14580
+    gcs_remote: int = 14550
+    api_remote: int = 14540
 
     def instance(self, i: int) -> Ports:
-        """PX4's instance scheme: instance i (system id i + 1) adds i to every port."""
-        return Ports(self.plant + i, self.gcs + i, self.api + i)
+        """PX4's instance scheme: instance i (system id i + 1) adds i to every port but the
+        ground station's remote one (one ground station hears every vehicle)."""
+        return Ports(self.plant + i, self.gcs + i, self.api + i, self.gcs_remote,
+                     self.api_remote + i)
 
     def bound(self) -> list[tuple[str, int]]:
-        """The ports this vehicle's processes bind, with the option that names each."""
-        return [("--plant-port", self.plant), ("--gcs-port", self.gcs),
-                ("--api-port", self.api)]
+        """The ports this vehicle's processes bind, with the option that names each (the
+        remote ports are the clients' to bind)."""
+        return [("--plant-port", self.plant), ("--gcs-local-port", self.gcs),
+                ("--api-local-port", self.api)]
+
+    def fcu_args(self) -> list[str]:
+        """The firmware's options for these ports."""
+        return ["--gcs-local-port", str(self.gcs), "--api-local-port", str(self.api),
+                "--gcs-port", str(self.gcs_remote), "--api-port", str(self.api_remote)]
 
 
 def port_in_use(port: int, host: str = "127.0.0.1") -> str | None:

@@ -1,8 +1,9 @@
 """The vehicle-link options every ``gcs`` command that talks to a vehicle takes, and the
 connection they describe::
 
-    --connect HOST:PORT   the vehicle's ground-station port (default 127.0.0.1:14550 + sysid - 1,
-                          PX4's instance scheme)
+    --connect HOST:PORT   the vehicle's local ground-station port (default 127.0.0.1:18570 +
+                          sysid - 1, PX4 SITL's instance scheme: QGroundControl and MAVSDK may
+                          hold 14550 and 14540 meanwhile)
     --sysid N             the vehicle's system id (default 1)
     --timeout S           how long to wait for answers: a parameter list gets the whole time, a
                           single request or command a third of it per attempt (default 3)
@@ -60,9 +61,9 @@ def common_options() -> argparse.ArgumentParser:
     c = argparse.ArgumentParser(add_help=False)
     g = c.add_argument_group("vehicle link")
     g.add_argument("--connect", type=hostport, default=None, metavar="HOST:PORT",
-                   help="the vehicle's ground-station port (default 127.0.0.1:14550 for "
-                   "--sysid 1, 14550 + sysid - 1 for the others, as gcs sitl --vehicles "
-                   "numbers them)")
+                   help="the vehicle's local ground-station port (default 127.0.0.1:18570 "
+                   "for --sysid 1, 18570 + sysid - 1 for the others, as PX4 SITL and gcs "
+                   "sitl --vehicles number them)")
     g.add_argument("--sysid", type=sysid(), default=1,
                    help="the vehicle's system id (default 1)")
     g.add_argument("--timeout", type=positive("--timeout"), default=3.0, metavar="S",

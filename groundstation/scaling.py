@@ -75,7 +75,8 @@ def _sitl_vehicles(n: int, duration: float, out: Path) -> dict:
     ports = _free_blocks(n)
     cmd = [sys.executable, "-m", "groundstation.cli", "sitl", "paper", "--vehicles", str(n),
            "--duration", f"{duration:g}", "--out", str(out), "--plant-port", str(ports[0]),
-           "--gcs-port", str(ports[1]), "--api-port", str(ports[2])]
+           "--gcs-local-port", str(ports[1]), "--api-local-port", str(ports[2]),
+           "--gcs-port", str(ports[3]), "--api-port", str(ports[4])]
     env = dict(os.environ)
     root = str(Path(__file__).resolve().parent.parent)
     env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
@@ -92,13 +93,14 @@ def _sitl_vehicles(n: int, duration: float, out: Path) -> dict:
     return {"walls": walls, "total_s": total}
 
 
-def _free_blocks(n: int) -> tuple[int, int, int]:
-    """Three bases b such that b .. b + n - 1 are free UDP ports (PX4's instance scheme)."""
+def _free_blocks(n: int) -> tuple[int, ...]:
+    """Five bases b such that b .. b + n - 1 are free UDP ports (PX4's instance scheme): the
+    plant, local gcs and api, and remote gcs and api ports."""
     import socket
 
     bases: list[int] = []
     candidate = 20000 + (os.getpid() * 37) % 20000
-    while len(bases) < 3:
+    while len(bases) < 5:
         socks = []
         try:
             for p in range(candidate, candidate + n):
@@ -112,7 +114,7 @@ def _free_blocks(n: int) -> tuple[int, int, int]:
             for s in socks:
                 s.close()
         candidate += n + 7
-    return bases[0], bases[1], bases[2]
+    return tuple(bases)
 
 
 def vehicle_sweep(plan: ScalingPlan, counts=VEHICLES) -> list[dict]:

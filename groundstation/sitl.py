@@ -107,8 +107,8 @@ class Stack:
         self.children.append(spawn("sim-bridge", bridge + opts.bridge_args() + pin,
                                    f.out / "sim-bridge.log"))
         fcu = ["-m", "fcu.app", "--mode", self.mode, "--rate", f"{f.rate:g}", "--plant",
-               f"127.0.0.1:{f.ports.plant}", "--gcs-port", str(f.ports.gcs), "--api-port",
-               str(f.ports.api), "--sysid", str(f.sysid), "--params",
+               f"127.0.0.1:{f.ports.plant}", *f.ports.fcu_args(), "--sysid", str(f.sysid),
+               "--params",
                str(self.work / "params.params"), "--log-dir", str(self.work / "logs"),
                "--uid", str(f.uid), *pin]
         fcu += opts.fcu_args()
@@ -295,8 +295,9 @@ def _report(f: Flight, res: dict, transient: float, total: float, several: bool)
                             "wall_s": res["wall"], "wall_total_s": total, "sysid": f.sysid,
                             "ports": vars(f.ports), "params_uploaded": res["changed"]})
     if several:
-        print(f"== vehicle {f.sysid} (gcs port {f.ports.gcs}, api port {f.ports.api}, plant "
-              f"port {f.ports.plant})")
+        p = f.ports
+        print(f"== vehicle {f.sysid} (gcs {p.gcs} -> {p.gcs_remote}, api {p.api} -> "
+              f"{p.api_remote}, plant {p.plant})")
     print_summary(s, res["wall"], f.out, extra_files=", flight.tlog, fcu.log, sim-bridge.log")
     print(f"sitl: uploaded {res['changed']} parameters; real-time factor of the flight "
           f"{f.duration / res['wall']:.1f}x ({total:.1f} s in all)")
@@ -319,7 +320,8 @@ def cmd_sitl(args: argparse.Namespace) -> int:
     rs = run_settings(args, sc)
     if args.signing_key is not None:  # a bad key file is bad input: nothing starts
         signing_key_from(args.signing_key)
-    base = Ports(args.plant_port, args.gcs_port, args.api_port)
+    base = Ports(args.plant_port, args.gcs_local_port, args.api_local_port, args.gcs_port,
+                 args.api_port)
     options = StackOptions(args.loss, args.dup, args.reorder, args.delay, args.fault_seed,
                            args.resend_timeout, args.plant_timeout, args.gcs_timeout,
                            args.gcs_loss_action, args.rt_priority)
@@ -354,11 +356,18 @@ def add_parser(sub: Any) -> None:
                     help="fly N firmware-plant pairs at once: system ids 1..N, every port + "
                     "(sysid - 1); outputs in DIR/vehicleN")
     st.add_argument("--plant-port", type=udp_port("--plant-port", 1), default=4560,
-                    help="sim-bridge UDP port")
+                    help="sim-bridge UDP port (default 4560 + instance)")
     st.add_argument("--gcs-port", type=udp_port("--gcs-port", 1), default=14550,
-                    help="firmware ground-station port")
+                    help="remote port of the firmware's ground-station link, where a ground "
+                         "station such as QGroundControl listens (default 14550)")
     st.add_argument("--api-port", type=udp_port("--api-port", 1), default=14540,
-                    help="firmware API port")
+                    help="remote port of the API link, where MAVSDK listens (default 14540 + "
+                         "instance)")
+    st.add_argument("--gcs-local-port", type=udp_port("--gcs-local-port", 1), default=18570,
+                    help="the firmware's local ground-station port, which this command talks "
+                         "to (default 18570 + instance)")
+    st.add_argument("--api-local-port", type=udp_port("--api-local-port", 1), default=14580,
+                    help="the firmware's local API port (default 14580 + instance)")
     st.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
                     help="MAVLink 2 signing key file: the firmware requires signed writes and "
                     "commands, this ground station signs with it")

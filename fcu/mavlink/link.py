@@ -209,10 +209,18 @@ class UdpLink:
         """Encode and send one message; returns False if there is nowhere to send or it failed."""
         return self.send_bytes(self.pack(msg), addr)
 
+    def targets(self) -> list[Addr]:
+        """Where a broadcast goes: every known peer, and the fixed remote (PX4's ``mavlink
+        start -o PORT``: a ground station listening there hears the vehicle before it talks)."""
+        out = list(self.peers)
+        if self.remote is not None and self.remote not in self.peers:
+            out.append(self.remote)
+        return out
+
     def send_to_peers(self, msg: mavlink.MAVLink_message) -> None:
-        """Encode once, send to every known peer (a ground-station link's broadcast)."""
+        """Encode once, send to every target (a ground-station link's broadcast)."""
         data = self.pack(msg)
-        for addr in list(self.peers):
+        for addr in self.targets():
             self.send_bytes(data, addr)
 
     # -- receiving ------------------------------------------------------------------------

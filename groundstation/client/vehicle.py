@@ -1,11 +1,11 @@
 """A ground-station link to one vehicle: MAVLink 2 over UDP, as QGroundControl or MAVProxy talk
 to PX4.
 
-``VehicleClient`` sends from an ephemeral local port to the vehicle's ground-station port (default
-127.0.0.1:14550) with the identity of a ground station (sysid 255, compid 190
-MAV_COMP_ID_MISSIONPLANNER). It sends a HEARTBEAT (MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID) at
-connect and then every second while it waits for anything, so the vehicle learns it as a peer
-and keeps streaming to it.
+``VehicleClient`` sends from an ephemeral local port to the vehicle's ground-station port
+(default 127.0.0.1:18570, PX4 SITL's local ground-station port) with the identity of a
+ground station (sysid 255, compid 190 MAV_COMP_ID_MISSIONPLANNER). It sends a HEARTBEAT
+(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID) at connect and then every second while it waits for
+anything, so the vehicle learns it as a peer and keeps streaming to it.
 
 Protocols (https://mavlink.io/en/services/):
 
@@ -53,7 +53,7 @@ Message = mavlink.MAVLink_message
 
 GCS_SYSID = 255
 GCS_COMPID = 190  # MAV_COMP_ID_MISSIONPLANNER
-DEFAULT_ADDR: Addr = ("127.0.0.1", 14550)
+DEFAULT_ADDR: Addr = ("127.0.0.1", 18570)  # the local ground-station port of PX4 SITL
 HEARTBEAT_PERIOD = 1.0  # [s wall]
 PENDING_MAX = 20000  # unconsumed received messages kept for recv()
 STATUSTEXT_LEN = 50

@@ -1,8 +1,10 @@
 """MAVProxy, a third-party ground station, against the real firmware and plant processes.
 
 One fcu (lockstep) + sim-bridge pair on free ports serves the whole module. MAVProxy runs as a
-subprocess with its stdin as a pipe (commands) and its stdout read by a thread (no TTY, no GUI);
-our own pymavlink client on the API port is the reference it is compared against.
+subprocess with its stdin as a pipe (commands) and its stdout read by a thread (no TTY, no GUI),
+in its usual ``--master=udpin:HOST:PORT`` form: it listens where the firmware sends unasked (the
+remote port of the ground-station or API link, as PX4 SITL sends to 14550 and 14540). Our own
+pymavlink client on the API link's local port is the reference it is compared against.
 
 Needs ``mavproxy.py`` (skipped if it is not installed). The lean install CI uses:
 ``pip install --no-deps MAVProxy==1.8.75 pyserial`` (MAVProxy's declared dependencies pull in
@@ -259,6 +261,9 @@ class Sitl:
     def __init__(self, work: Path) -> None:
         self.work = work
         self.gcs_port, self.api_port, self.plant_port = free_port(), free_port(), free_port()
+        # where the firmware sends unasked, as PX4 SITL sends to 14550 and 14540: MAVProxy
+        # listens there in its usual udpin form
+        self.gcs_remote, self.api_remote = free_port(), free_port()
         self.params_file = work / "p.params"
         self.fcu_err = work / "fcu.stderr"
         self.bridge_err = work / "bridge.stderr"
@@ -268,8 +273,10 @@ class Sitl:
              "--quiet"], cwd=ROOT, env=env(), stdout=subprocess.DEVNULL,
             stderr=self._files[1])
         self.fcu = subprocess.Popen(
-            [sys.executable, "-m", "fcu.app", "--gcs-port", str(self.gcs_port), "--api-port",
-             str(self.api_port), "--plant", f"127.0.0.1:{self.plant_port}", "--params",
+            [sys.executable, "-m", "fcu.app", "--gcs-local-port", str(self.gcs_port),
+             "--api-local-port", str(self.api_port), "--gcs-port", str(self.gcs_remote),
+             "--api-port", str(self.api_remote), "--plant", f"127.0.0.1:{self.plant_port}",
+             "--params",
              str(self.params_file), "--log-dir", str(work / "logs")],
             cwd=ROOT, env=env(), stdout=subprocess.DEVNULL, stderr=self._files[0])
         # Lockstep runs as fast as the CPU allows (the pair is busy even while disarmed), so on
@@ -332,7 +339,7 @@ def mp(sitl, client, work):
     hb = wait_for(lambda: client.latest.get("HEARTBEAT"), 15)
     assert hb is not None, f"no HEARTBEAT from the firmware\n{sitl.stderr()}"
     client.position(after_ms=0, timeout=15)  # and the plant is stepping it
-    m = MAVProxy(f"udpout:127.0.0.1:{sitl.gcs_port}", work / "mavproxy_gcs")
+    m = MAVProxy(f"udpin:127.0.0.1:{sitl.gcs_remote}", work / "mavproxy_gcs")
     try:
         yield m
     finally:
@@ -502,7 +509,7 @@ def test_refused_set_reports_statustext(mp, client, sitl):
 
 
 def test_mavproxy_on_api_port(sitl, client, work):
-    other = MAVProxy(f"udpout:127.0.0.1:{sitl.api_port}", work / "mavproxy_api")
+    other = MAVProxy(f"udpin:127.0.0.1:{sitl.api_remote}", work / "mavproxy_api")
     try:
         other.expect(r"^Detected vehicle 1:1 on link 0$", 15)
         other.expect(r"^online system 1$", 5)

@@ -18,7 +18,7 @@ from groundstation.client.mission import download_mission, upload_mission
 from groundstation.client.vehicle import ClientError
 from sim_bridge.scenario import load_scenario
 from tests.harness.missions import BACKTRACK, SQUARE, mission, waypoint_seqs
-from tests.harness.stack import flying_stack, free_ports, run_gcs
+from tests.harness.stack import flying_stack, free_ports, port_args, run_gcs
 
 
 # -- gcs sitl square --------------------------------------------------------------------------
@@ -30,8 +30,7 @@ def test_gcs_sitl_square_reports_progress_and_matches_simulate(tmp_path):
     assert seqs == [0, 1, 2, 4, 6]
     ports = free_ports(3)
     out = tmp_path / "sitl"
-    r = run_gcs("sitl", "square", "--out", str(out), "--plant-port", str(ports[0]),
-                "--gcs-port", str(ports[1]), "--api-port", str(ports[2]), timeout=120)
+    r = run_gcs("sitl", "square", "--out", str(out), *port_args(ports), timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
 
     mlog = mavutil.mavlink_connection(str(out / "flight.tlog"))

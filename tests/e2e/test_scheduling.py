@@ -8,7 +8,7 @@ import os
 import subprocess
 import sys
 
-from tests.harness.stack import ROOT, env, free_ports, stop, wait_for
+from tests.harness.stack import ROOT, env, fcu_ports, free_ports, stop, wait_for
 
 
 def test_fcu_and_bridge_run_on_the_cpu_they_are_given(tmp_path):
@@ -19,7 +19,7 @@ def test_fcu_and_bridge_run_on_the_cpu_they_are_given(tmp_path):
                           "--cpu", str(cpu), "--quiet"], stdin=subprocess.DEVNULL,
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env(), cwd=ROOT),
         subprocess.Popen([sys.executable, "-m", "fcu.app", "--plant", f"127.0.0.1:{plant}",
-                          "--gcs-port", str(gcs), "--api-port", str(api), "--cpu", str(cpu),
+                          *fcu_ports(gcs, api), "--cpu", str(cpu),
                           "--params", str(tmp_path / "p.params")], stdin=subprocess.DEVNULL,
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env(), cwd=ROOT),
     ]

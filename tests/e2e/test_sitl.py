@@ -159,8 +159,8 @@ def test_two_vehicles_at_once_do_not_cross_talk(tmp_path):
     base = min(ports)
     if base > 65000:
         base = 40000
-    args = ["--plant-port", str(base), "--gcs-port", str(base + 20), "--api-port",
-            str(base + 10)]
+    args = ["--plant-port", str(base), "--gcs-local-port", str(base + 20), "--api-local-port",
+            str(base + 10), "--gcs-port", str(base + 30), "--api-port", str(base + 40)]
     out = tmp_path / "two"
     r = run_gcs("sitl", "paper", "--out", str(out), "--duration", "3", "--vehicles", "2",
                 *args, timeout=120)

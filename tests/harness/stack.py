@@ -167,9 +167,19 @@ def bridge_popen(*args: str) -> subprocess.Popen:
 
 
 def port_args(ports: list[int]) -> list[str]:
-    """gcs sitl's options for the plant, gcs and api ports ``ports[0:3]``."""
-    return ["--plant-port", str(ports[0]), "--gcs-port", str(ports[1]), "--api-port",
-            str(ports[2])]
+    """gcs sitl's options for the plant and the local gcs and api ports ``ports[0:3]``, with
+    free remote ports (no test sends to the real 14550 and 14540 unless it means to)."""
+    gcs_remote, api_remote = free_ports(2)
+    return ["--plant-port", str(ports[0]), "--gcs-local-port", str(ports[1]),
+            "--api-local-port", str(ports[2]), "--gcs-port", str(gcs_remote), "--api-port",
+            str(api_remote)]
+
+
+def fcu_ports(gcs: int, api: int) -> list[str]:
+    """fcu's options for the local gcs and api ports, with free remote ports."""
+    gcs_remote, api_remote = free_ports(2)
+    return ["--gcs-local-port", str(gcs), "--api-local-port", str(api), "--gcs-port",
+            str(gcs_remote), "--api-port", str(api_remote)]
 
 
 # -- the firmware and the plant bridge --------------------------------------------------------
@@ -216,9 +226,9 @@ def start_fw(tmp: Path, plant_port: int | None = None, extra: tuple[str, ...] = 
     plant = plant_port if plant_port is not None else free_port()
     err = tmp / "fcu.stderr"
     with open(err, "wb") as f, open(stdout or os.devnull, "wb") as out:
-        proc = subprocess.Popen([PY, "-m", "fcu.app", "--gcs-port", str(port), "--api-port",
-                                 str(api), "--plant", f"127.0.0.1:{plant}", "--params",
-                                 str(tmp / STORE), "--log-dir", str(tmp / "logs"), *extra],
+        proc = subprocess.Popen([PY, "-m", "fcu.app", *fcu_ports(port, api), "--plant",
+                                 f"127.0.0.1:{plant}", "--params", str(tmp / STORE),
+                                 "--log-dir", str(tmp / "logs"), *extra],
                                 stdout=out, stderr=f, cwd=ROOT, env=env())
     fw = Fw(proc, port, api, plant, tmp, err)
     deadline = time.monotonic() + 10.0

@@ -23,6 +23,7 @@ from tests.harness.stack import (
     STORE,
     free_ports,
     live_processes,
+    port_args,
     run_gcs,
     start_fw,
     stop,
@@ -42,9 +43,9 @@ def test_gcs_sitl_refuses_a_busy_port_before_it_starts_anything(tmp_path):
     holder.bind(("127.0.0.1", gcs))  # another vehicle, or any program, holds the gcs port
     try:
         out = tmp_path / "B"
-        r = run_gcs("sitl", "paper", "--duration", "2", "--out", str(out), "--plant-port",
-                    str(plant), "--gcs-port", str(gcs), "--api-port", str(api), timeout=60)
-        one_line_error(r, f"--gcs-port {gcs}", "in use")
+        r = run_gcs("sitl", "paper", "--duration", "2", "--out", str(out),
+                    *port_args([plant, gcs, api]), timeout=60)
+        one_line_error(r, f"--gcs-local-port {gcs}", "in use")
         assert not out.exists()
         assert not any(str(out) in args for _, args in live_processes())
         holder.setblocking(False)

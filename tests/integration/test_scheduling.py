@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from tests.harness.stack import ROOT, env, free_ports, run_fcu, stop, wait_for
+from tests.harness.stack import ROOT, env, fcu_ports, free_ports, run_fcu, stop, wait_for
 
 
 def _fifo_allowed() -> bool:
@@ -24,7 +24,7 @@ def _fifo_allowed() -> bool:
 def test_realtime_fcu_takes_the_fifo_priority_it_asks_for(tmp_path):
     plant, gcs, api = free_ports(3)
     p = subprocess.Popen([sys.executable, "-m", "fcu.app", "--mode", "realtime", "--plant",
-                          f"127.0.0.1:{plant}", "--gcs-port", str(gcs), "--api-port", str(api),
+                          f"127.0.0.1:{plant}", *fcu_ports(gcs, api),
                           "--rt-priority", "7", "--params", str(tmp_path / "p.params")],
                          stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, env=env(), cwd=ROOT)

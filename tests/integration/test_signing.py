@@ -29,7 +29,7 @@ from groundstation.client.mission import clear_mission, download_mission, upload
 from groundstation.client.vehicle import ClientError, VehicleClient
 from sim_bridge.scenario import load_scenario
 from tests.harness.signing import BAD_KEYS, PARAM, param_set, secret_forms
-from tests.harness.stack import Fw, free_port, run_fcu, start_fw, stop
+from tests.harness.stack import Fw, fcu_ports, free_port, run_fcu, start_fw, stop
 
 
 # -- the firmware with a key -------------------------------------------------------------------
@@ -204,7 +204,7 @@ def test_fcu_refuses_a_bad_key_file(tmp_path, name):
     path = tmp_path / "bad.key"
     if name != "missing":
         path.write_text(BAD_KEYS[name])
-    r = run_fcu("--gcs-port", str(free_port()), "--api-port", str(free_port()), "--params",
+    r = run_fcu(*fcu_ports(free_port(), free_port()), "--params",
                 str(tmp_path / "p.params"), "--signing-key", str(path))
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()

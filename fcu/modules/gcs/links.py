@@ -1,11 +1,15 @@
 """The firmware's ground-station links: the UDP ports ground stations talk to, their peers,
 telemetry schedules, STATUSTEXT broadcast and the shedding of floods.
 
-Each port (``--gcs-port``, ``--api-port``) is one ``GcsLink``: a UdpLink (signing optional)
-answering whoever talks to it, with its own StreamSchedule. A peer that says nothing for
-PEER_TIMEOUT_S stops getting telemetry; a new peer is greeted with a HEARTBEAT before it is
-answered. ``receive`` decodes at most GCS_BATCH datagrams per link per poll, and sheds those past
-the deadline it is given (the real-time tick), so a flood cannot stall the control loop.
+Each link is one ``GcsLink``, numbered as PX4 SITL numbers them for instance i (``mavlink start
+-u LOCAL -o REMOTE``): the ground-station link binds 18570 + i and sends to 14550 (where
+QGroundControl listens), the API/offboard link binds 14580 + i and sends to 14540 + i (where
+MAVSDK listens). A link sends HEARTBEAT and telemetry to its remote port from boot, and answers
+whoever talks to its local port (a UdpLink, signing optional), with its own StreamSchedule.
+A peer that says nothing for PEER_TIMEOUT_S stops getting telemetry (the remote never does); a
+new peer is greeted with a HEARTBEAT before it is answered. ``receive`` decodes at most
+GCS_BATCH datagrams per link per poll, and sheds those past the deadline it is given (the
+real-time tick), so a flood cannot stall the control loop.
 ``on_heard`` is told when a ground station spoke, for the ground-station link failsafe (with
 signing, only a signed message proves the link).
 """
@@ -30,6 +34,27 @@ STREAM_BUDGET = 20_000.0  # telemetry datagrams per second one link sends at mos
 STREAM_BURST = 2_000.0  # ... and at once
 
 
+@dataclass(frozen=True)
+class Endpoint:
+    """One ground-station link's ports: ``local`` is bound (clients talk to it), ``remote``
+    is where the vehicle sends unasked (a client listens there; None: nowhere)."""
+
+    name: str  # "gcs" or "api"
+    local: Addr
+    remote: Addr | None = None
+
+    def describe(self) -> str:
+        there = f" -> {self.remote[0]}:{self.remote[1]}" if self.remote else ""
+        return f"{self.name} {self.local[0]}:{self.local[1]}{there}"
+
+
+def px4_endpoints(instance: int = 0, bind: str = "127.0.0.1",
+                  remote_host: str = "127.0.0.1") -> tuple[Endpoint, Endpoint]:
+    """The ground-station and API links of PX4 SITL instance ``instance``."""
+    return (Endpoint("gcs", (bind, 18570 + instance), (remote_host, 14550)),
+            Endpoint("api", (bind, 14580 + instance), (remote_host, 14540 + instance)))
+
+
 @dataclass
 class GcsLink:
     """One ground-station port: its UDP link, its telemetry schedule, and the budget that
@@ -38,6 +63,7 @@ class GcsLink:
     and STATUSTEXT are not budgeted)."""
 
     link: UdpLink
+    name: str = "gcs"
     sched: StreamSchedule = field(default_factory=StreamSchedule)
     tokens: float = STREAM_BURST
     refilled: float = 0.0  # [s monotonic]
@@ -47,8 +73,8 @@ class GcsLink:
         return self.link.send(msg, addr)
 
     def stream(self, msg: M.MAVLink_message, now: float) -> None:
-        """Send one telemetry message to every peer, within the budget."""
-        n = len(self.link.peers)
+        """Send one telemetry message to every target, within the budget."""
+        n = len(self.link.targets())
         self.tokens = min(STREAM_BURST, self.tokens + (now - self.refilled) * STREAM_BUDGET)
         self.refilled = now
         if self.tokens < n:
@@ -58,15 +84,31 @@ class GcsLink:
         self.link.send_to_peers(msg)
 
 
+def _bound(e: Endpoint, sysid: int, signing_key: bytes | None) -> UdpLink:
+    """The endpoint's UdpLink; OSError naming the link and its port if it cannot bind."""
+    try:
+        return UdpLink(bind=e.local, remote=e.remote, sysid=sysid, compid=1,
+                       signing_key=signing_key)
+    except OSError as err:
+        raise OSError(err.errno, f"cannot bind the {e.name} link to {e.local[0]}:{e.local[1]}: "
+                      f"{err.strerror or err}") from None
+
+
 class GroundStations:
     """Every ground-station link of the firmware."""
 
-    def __init__(self, bind: str, ports: tuple[int, ...], sysid: int,
+    def __init__(self, endpoints: tuple[Endpoint, ...] | list[Endpoint], sysid: int,
                  signing_key: bytes | None = None,
                  greet: Callable[[UdpLink, Addr], None] | None = None,
                  on_heard: Callable[[float], None] | None = None) -> None:
-        self.links = [GcsLink(UdpLink(bind=(bind, p), sysid=sysid, compid=1,
-                                      signing_key=signing_key)) for p in ports]
+        self.endpoints = tuple(endpoints)
+        self.links: list[GcsLink] = []
+        try:
+            for e in endpoints:
+                self.links.append(GcsLink(_bound(e, sysid, signing_key), e.name))
+        except OSError:
+            self.close()
+            raise
         self.signing = signing_key is not None
         self.greet = greet  # what a new peer gets first (a HEARTBEAT, pending notices)
         self.on_heard = on_heard  # called with the time a ground station proved the link
