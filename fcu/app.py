@@ -52,6 +52,7 @@ from pathlib import Path
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu.contracts import ActuatorOutputs, Severity
+from fcu.frames import geodetic_to_enu
 from fcu.mavlink.link import Addr, UdpLink
 from fcu.modules.core import FirmwareCore
 from fcu.modules.gcs import streams
@@ -78,9 +79,25 @@ M = mavlink
 DEFAULT_SPIN_US = 200.0  # default --spin-us: real time, polling awake before each tick [us]
 TICK_MARGIN_S = 50e-6  # real time: ground-station decoding stops this long before a tick [s]
 STALL_REPORT_S = 5.0  # after a stall, SYS_STATUS shows the control unhealthy this long [s]
-CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+#: What AUTOPILOT_VERSION says the firmware does (only what it does: MAVSDK and QGroundControl
+#: choose their protocols by these bits)
+CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-                | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
+                | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
+
+
+def firmware_version() -> int:
+    """AUTOPILOT_VERSION.flight_sw_version of this package's version: major << 24 | minor << 16
+    | patch << 8 | FIRMWARE_VERSION_TYPE_OFFICIAL, as PX4 encodes its own."""
+    try:
+        from importlib.metadata import version
+
+        parts = [int(p) for p in version("maneuver-sitl").split(".")[:3]]
+    except Exception:  # noqa: BLE001 - not installed: a development build
+        parts = [0, 0, 0]
+    major, minor, patch = (parts + [0, 0, 0])[:3]
+    return (major & 0xFF) << 24 | (minor & 0xFF) << 16 | (patch & 0xFF) << 8 | 255
 
 
 @dataclass
@@ -199,11 +216,17 @@ class Firmware:
         self.core.set_mission(plan)  # the mission store survives, as PX4's dataman does
         self.gcs.reset_schedules()
 
+    def enu_of(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
+        """A geodetic position [deg, deg, m AMSL] in local ENU metres about the origin."""
+        v = self.core.values
+        return geodetic_to_enu(lat, lon, alt, v["HOME_LAT_E7"] * 1e-7, v["HOME_LON_E7"] * 1e-7,
+                               v["HOME_ALT"])
+
     def one_shot(self, mid: int) -> list[M.MAVLink_message]:
         if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            return [M.MAVLink_autopilot_version_message(CAPABILITIES, 0x01000000, 0, 0, 0,
-                                                        [0] * 8, [0] * 8, [0] * 8, 0, 0,
-                                                        self.uid)]
+            return [M.MAVLink_autopilot_version_message(
+                CAPABILITIES, firmware_version(), 0, 0, 0, [0] * 8, [0] * 8,
+                [0] * 8, 0, 0, self.uid)]
         if mid == streams.HEARTBEAT:
             return [self.heartbeat()]
         if mid in streams.STREAMABLE:
@@ -272,7 +295,12 @@ class Firmware:
             duplicates=fc.duplicates, resets=fc.resets, overruns=self.loop.overruns,
             sat_count=sum(core.controller.c.saturations.values()), lockstep=self.lockstep,
             jitter_us=self.loop.jitter_window_max, row=self.last_row,
-            row_usec=self.last_row_usec, store_ok=self.params.save_error is None)
+            row_usec=self.last_row_usec, store_ok=self.params.save_error is None,
+            battery=core.battery.state, home=core.home,
+            origin=(core.values["HOME_LAT_E7"] * 1e-7, core.values["HOME_LON_E7"] * 1e-7,
+                    core.values["HOME_ALT"]),
+            ground_z=core.values["LND_ALT"], armable=core.arming_problem() is None
+            and self.plant_alive(), time_usec=int(self.fw_time * 1e6))
 
     def stream(self) -> None:
         """Send every telemetry stream that is due on the firmware clock."""
@@ -376,7 +404,7 @@ class Firmware:
     def handle_gcs(self, msg: M.MAVLink_message, g: GcsLink, addr: Addr, now: float) -> None:
         mtype = msg.get_type()
         try:
-            if mtype == "COMMAND_LONG":
+            if mtype in ("COMMAND_LONG", "COMMAND_INT"):
                 self.commands.handle(msg, g, addr)
             elif mtype.startswith("PARAM_"):
                 self.params.handle(msg, addr, now)

@@ -75,7 +75,7 @@ class Flight:
     sc: Scenario
     spec: str  # the scenario as the bridge is given it (a built-in name or a file)
     out: Path
-    duration: float  # [s] of maneuver
+    duration: float | None  # [s] of maneuver; serving: of wall time (None: until Ctrl-C)
     rate: float  # [Hz]
     realtime: bool
     ports: Ports
@@ -84,6 +84,7 @@ class Flight:
     options: StackOptions | None = None
     cpu: int | None = None  # both processes on this CPU (None: wherever the OS puts them)
     uid: int = field(default_factory=new_uid)  # the firmware's boot uid (fcu --uid)
+    serve: bool = False  # upload, then leave arming and flying to outside clients
 
 
 class Stack:
@@ -104,6 +105,8 @@ class Stack:
                   f"{f.rate:g}", "--quiet"] + (["--realtime"] if f.realtime else [])
         if f.sysid != 1:
             bridge += ["--sysid", str(f.sysid)]
+        if f.serve and not f.realtime:  # outside clients fly it: at real time, as PX4 SITL
+            bridge += ["--speed-factor", "1"]
         self.children.append(spawn("sim-bridge", bridge + opts.bridge_args() + pin,
                                    f.out / "sim-bridge.log"))
         fcu = ["-m", "fcu.app", "--mode", self.mode, "--rate", f"{f.rate:g}", "--plant",
@@ -150,10 +153,15 @@ class Stack:
             self.client.close()
 
     def onboard_rows(self) -> tuple[list[tuple[float, ...]], dict]:
+        """The rows of the firmware's last onboard log (up to the flight's duration)."""
         logs = sorted((self.work / "logs").glob("maneuver_*.bin"))
         if not logs:
+            if self.f.serve:  # nobody flew the vehicle that was served
+                return [], {}
             raise RuntimeError("the firmware wrote no onboard log")
         rows, meta = read_log(logs[-1])
+        if self.f.duration is None or self.f.serve:
+            return rows, meta
         return [r for r in rows if r[0] <= self.f.duration + 1e-9], meta
 
 
@@ -191,6 +199,24 @@ def _follow(stack: Stack, client: VehicleClient, duration: float, progress: Any)
     return time.monotonic() - t_flight
 
 
+def _serve(stack: Stack, client: VehicleClient, duration: float | None) -> float:
+    """Keep the vehicle up for outside clients (recording what this link hears) until
+    ``duration`` [s wall] passes or the flight is cancelled (Ctrl-C); returns the wall time."""
+    t0 = time.monotonic()
+    where = ", ".join(f"{p}" for p in (stack.f.ports.gcs_remote, stack.f.ports.api_remote))
+    print(f"gcs: serving {stack.f.sc.name} (sysid {stack.f.sysid}): clients listen on UDP "
+          f"{where} (QGroundControl, MAVSDK), or talk to 127.0.0.1:{stack.f.ports.gcs}; "
+          + (f"for {duration:g} s" if duration else "until Ctrl-C"), file=sys.stderr,
+          flush=True)
+    while duration is None or time.monotonic() - t0 < duration:
+        if stack.cancel is not None and stack.cancel.is_set():
+            break
+        for c in stack.children:
+            c.check()
+        client.recv(0.1)
+    return time.monotonic() - t0
+
+
 def fly(f: Flight, progress: Any = None, cancel: threading.Event | None = None) -> dict:
     """Fly the scenario through the SITL stack; returns the onboard rows, timing info and the
     processes' exit lines (``bridge_exit``, ``fcu_exit``).
@@ -210,11 +236,14 @@ def fly(f: Flight, progress: Any = None, cancel: threading.Event | None = None) 
             res, _ = upload_scenario(client, f.sc, alive=stack.alive)
             if not res.ok:
                 raise ClientError("upload refused: " + res.refusals())
-            client.set_message_interval(MSG_DEBUG_FLOAT_ARRAY, 20000)
-            _start_maneuver(stack, client)
-            wall = _follow(stack, client, f.duration, progress)
-            if client.disarm() != 0:
-                raise ClientError("disarm refused: " + _last(client))
+            if f.serve:
+                wall = _serve(stack, client, f.duration)
+            else:
+                client.set_message_interval(MSG_DEBUG_FLOAT_ARRAY, 20000)
+                _start_maneuver(stack, client)
+                wall = _follow(stack, client, f.duration, progress)
+                if client.disarm() != 0:
+                    raise ClientError("disarm refused: " + _last(client))
             stack.alive()
             stop_children(stack.children)
             rows, meta = stack.onboard_rows()
@@ -242,7 +271,8 @@ def _last(client: VehicleClient) -> str:
 # -- the command -------------------------------------------------------------------------------
 def _fly_all(flights: list[Flight], names: list[str]) -> tuple[dict, dict, float]:
     """Fly every vehicle at once, one thread each; one failing ends the run for all. Returns
-    (results, errors by sysid, wall seconds in all)."""
+    (results, errors by sysid, wall seconds in all). Ctrl-C cancels the flights (and is
+    raised again), or ends serving (and returns)."""
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -281,13 +311,19 @@ def _fly_all(flights: list[Flight], names: list[str]) -> tuple[dict, dict, float
             cancel.set()
             for ev in done.values():
                 ev.wait(30)
-            raise
+            if not all(f.serve for f in flights):
+                raise
     return results, errors, time.perf_counter() - t0
 
 
 def _report(f: Flight, res: dict, transient: float, total: float, several: bool) -> int:
     """Write one vehicle's outputs and print its summary; 1 if the flight diverged."""
     from groundstation.analysis.outputs import print_summary, write_outputs
+
+    if f.serve and not res["rows"]:
+        print(f"served {f.sc.name} for {res['wall']:.1f} s; no maneuver was flown: "
+              f"{f.out}/: flight.tlog, fcu.log, sim-bridge.log")
+        return 0
 
     s, bad = write_outputs(f.out, res["rows"], f.sc.plant.m, transient,
                            {"scenario": f.sc.name, "mode": "realtime" if f.realtime
@@ -299,8 +335,9 @@ def _report(f: Flight, res: dict, transient: float, total: float, several: bool)
         print(f"== vehicle {f.sysid} (gcs {p.gcs} -> {p.gcs_remote}, api {p.api} -> "
               f"{p.api_remote}, plant {p.plant})")
     print_summary(s, res["wall"], f.out, extra_files=", flight.tlog, fcu.log, sim-bridge.log")
+    flown = (res["rows"][-1][0] if res["rows"] else 0.0) if f.serve else f.duration
     print(f"sitl: uploaded {res['changed']} parameters; real-time factor of the flight "
-          f"{f.duration / res['wall']:.1f}x ({total:.1f} s in all)")
+          f"{flown / res['wall']:.1f}x ({total:.1f} s in all)")
     if f.options is not None and f.options.faults:  # what was injected and counted
         print(f"sitl: {res['bridge_exit']}")
         print(f"sitl: {res['fcu_exit']}")
@@ -318,6 +355,7 @@ def cmd_sitl(args: argparse.Namespace) -> int:
     if not 1 <= n <= MAX_VEHICLES:
         raise UsageError(f"--vehicles must be within [1, {MAX_VEHICLES}], got {n}")
     rs = run_settings(args, sc)
+    duration = args.duration if args.serve else rs.duration  # serving: until Ctrl-C
     if args.signing_key is not None:  # a bad key file is bad input: nothing starts
         signing_key_from(args.signing_key)
     base = Ports(args.plant_port, args.gcs_local_port, args.api_local_port, args.gcs_port,
@@ -326,9 +364,10 @@ def cmd_sitl(args: argparse.Namespace) -> int:
                            args.resend_timeout, args.plant_timeout, args.gcs_timeout,
                            args.gcs_loss_action, args.rt_priority)
     flights = [Flight(sc, args.scenario, rs.out if n == 1 else rs.out / f"vehicle{i + 1}",
-                      rs.duration, rs.rate, args.realtime, base.instance(i), i + 1,
+                      duration, rs.rate, args.realtime, base.instance(i), i + 1,
                       args.signing_key, options,
-                      None if args.realtime or args.no_pin else lockstep_cpu(i))
+                      None if args.realtime or args.no_pin else lockstep_cpu(i),
+                      serve=args.serve)
                for i in range(n)]
     names = [f"{sc.name} #{f.sysid}" if n > 1 else sc.name for f in flights]
     busy = busy_port([f.ports for f in flights])
@@ -349,6 +388,10 @@ def add_parser(sub: Any) -> None:
     st = sub.add_parser("sitl", help="fly a scenario through fcu and sim-bridge processes")
     add_run_options(st)
     st.add_argument("--realtime", action="store_true", help="real-time clocks, not lockstep")
+    st.add_argument("--serve", action="store_true",
+                    help="start the vehicle and upload the scenario, then leave arming and "
+                         "flying to outside clients (QGroundControl, MAVSDK, MAVProxy) until "
+                         "Ctrl-C or --duration wall seconds; lockstep at real time")
     st.add_argument("--no-pin", action="store_true",
                     help="lockstep: do not pin each vehicle's fcu and sim-bridge to one CPU "
                          "(pinned by default: vehicle i on CPU i mod the CPU count)")

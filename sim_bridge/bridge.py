@@ -127,6 +127,8 @@ class Bridge:
     ``substeps``: RK4 sub-steps per frame; ``resend_timeout`` [s wall]: lockstep resend period;
     ``quiet``: no notices on ``log``. ``faults``: link faults to inject (FaultSpec).
     ``stand``: hold the vehicle at its state until the firmware reports auto (a test stand).
+    ``speed_factor``: lockstep at most this many times real time while the plant integrates
+    (PX4's PX4_SIM_SPEED_FACTOR; inf: as fast as the firmware answers, the default).
 
     Drive it with :meth:`run` (until :meth:`stop`), or step by step in lockstep with
     :meth:`wait_for_firmware` and :meth:`step_lockstep`.
@@ -135,7 +137,8 @@ class Bridge:
     def __init__(self, params: PlantParams, initial: VehicleState, rate: float, mode: str,
                  link: UdpLink, *, substeps: int = 1, resend_timeout: float = 0.05,
                  quiet: bool = False, log: TextIO | None = None,
-                 faults: FaultSpec | None = None, stand: bool = False) -> None:
+                 faults: FaultSpec | None = None, stand: bool = False,
+                 speed_factor: float = math.inf) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if not (math.isfinite(rate) and rate > 0.0):
@@ -152,6 +155,9 @@ class Bridge:
         self.params = params
         self.initial = VehicleState._make(float(x) for x in initial)
         self.stand = bool(stand)
+        if not speed_factor > 0.0:
+            raise ValueError(f"speed_factor must be positive, got {speed_factor!r}")
+        self.speed_factor = float(speed_factor)
         self.mode = mode
         self.realtime = mode == REALTIME_MODE
         self.link = link
@@ -412,14 +418,18 @@ class Bridge:
         out = self._reply
         if self.integrates(out):
             self._integrate(out)
-            self._idle_next = now
+            period = self.dt / self.speed_factor  # 0 at an infinite speed factor
         else:
             # Held, nothing moves: pace the frames at real time instead of spinning both
             # processes (and every ground station's stream) as fast as they can go.
-            self._idle_next = max(self._idle_next, now - self.dt) + self.dt
+            period = self.dt
+        if period > 0.0:
+            self._idle_next = max(self._idle_next, now - period) + period
             if self._idle_next > now:
                 time.sleep(self._idle_next - now)
                 now = time.monotonic()
+        else:
+            self._idle_next = now
         self.k += 1
         self.stats.frames += 1
         self._send_frame(now)
@@ -548,6 +558,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stand", action=argparse.BooleanOptionalAction, default=None,
                    help="hold the vehicle at its initial state until the maneuver starts "
                         "(default: the scenario's [initial] stand)")
+    p.add_argument("--speed-factor", type=positive("--speed-factor"), default=math.inf,
+                   metavar="F", help="lockstep: at most F times real time while the vehicle "
+                   "flies (default: as fast as the firmware answers)")
     p.add_argument("--resend-timeout", type=positive("--resend-timeout"), default=0.05,
                    metavar="S",
                    help="lockstep: resend the frame after this many wall seconds (default 0.05)")
@@ -572,7 +585,8 @@ def _bridge(a: argparse.Namespace, sc, link: UdpLink) -> Bridge:
     return Bridge(plant, initial, a.rate if a.rate is not None else sc.rate,
                   REALTIME_MODE if a.realtime else LOCKSTEP_MODE, link, substeps=a.substeps,
                   resend_timeout=a.resend_timeout, quiet=a.quiet, log=sys.stderr,
-                  faults=faults, stand=sc.stand if a.stand is None else a.stand)
+                  faults=faults, stand=sc.stand if a.stand is None else a.stand,
+                  speed_factor=a.speed_factor)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -47,7 +47,7 @@ from fcu.platform.argtypes import RATE_HZ
 from sim_bridge.plant import GROUND_Z, VEHICLE, PlantParams, VehicleState, make_state
 
 TOP_KEYS = {"name", "description", "vehicle", "initial", "controller", "limits", "path", "speed",
-            "yaw", "landing", "mission", "run"}
+            "yaw", "landing", "battery", "mission", "run"}
 
 
 class ScenarioError(ValueError):
@@ -366,7 +366,7 @@ def parse_scenario(doc: dict, source: str) -> Scenario:
     plant = _plant(source, doc)
     initial, stand = _initial(source, doc)
     vals = _Values(source, ptable.BY_KEY)
-    for section in ("controller", "limits", "yaw", "landing"):
+    for section in ("controller", "limits", "yaw", "landing", "battery"):
         vals.section(doc, section)
     _speed(vals, doc)
     _path(vals, doc)

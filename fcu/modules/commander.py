@@ -47,11 +47,13 @@ class Commander:
             landed = LandedState.LANDING
         elif self.running:
             landed = LandedState.IN_AIR
+        elif not self.armed:  # as PX4's land detector: disarmed is landed
+            landed = LandedState.ON_GROUND
         elif z is None:
             landed = LandedState.UNDEFINED
         else:
             landed = (LandedState.ON_GROUND if z <= ground_z + ON_GROUND_MARGIN_M
-                      else LandedState.IN_AIR if self.armed else LandedState.UNDEFINED)
+                      else LandedState.IN_AIR)
         return VehicleStatus(self.mode, self.armed, self.running, self.paused, self.failsafe,
                              landed)
 

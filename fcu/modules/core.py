@@ -24,8 +24,9 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 
 from fcu import params as ptable
-from fcu.contracts import ZERO_WRENCH, Measurement, Severity, VehicleStatus, Wrench
+from fcu.contracts import ZERO_WRENCH, Measurement, Severity, Vec3, VehicleStatus, Wrench
 from fcu.control import ControllerConfig, ControllerState, Evaluation
+from fcu.modules.battery import Battery
 from fcu.modules.commander import Commander
 from fcu.modules.controller import Controller
 from fcu.modules.navigator import Navigator
@@ -53,6 +54,8 @@ class FirmwareCore:
         self.commander = Commander()
         self.navigator = Navigator(self.values)
         self.controller = Controller(self.values)
+        self.battery = Battery(self.values)
+        self.home: Vec3 | None = None  # ENU [m]: the first position fix, or MAV_CMD_DO_SET_HOME
         self.expected_dt_us = int(round(1e6 / rate_hz))
         self.log_row = log_row
         self.notify: Notify = notify or (lambda text, severity=Severity.WARNING: None)
@@ -124,6 +127,7 @@ class FirmwareCore:
         self.values = dict(values)
         self.navigator.set_params(self.values)
         self.controller.configure(self.values)
+        self.battery.configure(self.values)
 
     def param_locked(self, name: str) -> str | None:
         """Why parameter ``name`` cannot change now, or None."""
@@ -163,9 +167,18 @@ class FirmwareCore:
         """Why the PTH_ path cannot be flown, or None (cached per parameter set)."""
         return self.navigator.path_verdict()
 
+    def arming_problem(self) -> str | None:
+        """Why arming would be refused now, or None (SYS_STATUS's pre-arm check)."""
+        errs = ptable.validate(self.values)
+        return f"arming refused: {errs[0]}" if errs else None
+
     def arm(self) -> str | None:
         """Arm; returns a refusal reason or None."""
         return self.commander.arm(self.values)
+
+    def set_home(self, r: Vec3) -> None:
+        """Home is now ``r`` [m, ENU] (MAV_CMD_DO_SET_HOME)."""
+        self.home = (float(r[0]), float(r[1]), float(r[2]))
 
     def disarm(self) -> None:
         """Disarm; ends a running maneuver."""
@@ -306,6 +319,10 @@ class FirmwareCore:
         last = self.last_usec
         self.last_usec = time_usec
         self.meas = m
+        if last is not None and 0 < time_usec - last <= 1_000_000:  # the output held since
+            self.battery.step((time_usec - last) / 1e6, self.reply.u, self.commander.armed)
+        if self.home is None:  # the first fix is home, as PX4 sets it
+            self.home = m.r
         if not self.commander.running:
             return self.reply
         ctl = self.controller

@@ -41,7 +41,7 @@ def test_commands_accepted_and_refused(tmp_path):
         assert c.start() == denied  # already running
         assert c.command(M.MAV_CMD_DO_PAUSE_CONTINUE, 1) == denied  # not paused
         assert c.set_message_interval(DFA, 20000) == ok
-        assert c.set_message_interval(M.MAVLINK_MSG_ID_GPS_RAW_INT, 20000) == denied
+        assert c.set_message_interval(M.MAVLINK_MSG_ID_POWER_STATUS, 20000) == denied
 
         # pause: v_s ramps to zero over SPD_RAMP_T = 2 s, then rho stops; continue: it moves
         maneuver_row(c, 25.0)  # v_s = 0.2 sin(0.05 t) / |r_d^rho| is well away from zero here

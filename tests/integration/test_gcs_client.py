@@ -171,7 +171,7 @@ def test_client_api(fw: Fw) -> None:
         with pytest.raises(ClientError, match="unknown parameter"):
             c.param_set("NOT_A_PARAM", 1.0)
         assert c.set_message_interval(32, 50_000) == 0  # LOCAL_POSITION_NED: ACCEPTED
-        assert c.set_message_interval(33, 50_000) != 0  # not streamed
+        assert c.set_message_interval(125, 50_000) != 0  # POWER_STATUS: not streamed
     # .tlog: 8-byte big-endian microseconds, then the raw frame
     data = tlog.getvalue()
     (usec,) = struct.unpack(">Q", data[:8])

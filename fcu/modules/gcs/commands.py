@@ -1,6 +1,7 @@
-"""COMMAND_LONG from the ground stations, dispatched through one table of small handlers.
+"""COMMAND_LONG and COMMAND_INT from the ground stations, dispatched through one table of
+small handlers (a command is accepted in either form, as PX4 accepts them).
 
-Each handler takes the command (``Command``, decoded once from COMMAND_LONG) and the link it
+Each handler takes the command (``Command``, decoded once from either message) and the link it
 came on, acts on the firmware through the narrow ``CommandTarget`` interface, and returns an
 ``Outcome``: the MAV_RESULT for the COMMAND_ACK, an optional STATUSTEXT (the reason of a
 refusal, or what was done), messages to send the requester after the ack, and an optional
@@ -11,6 +12,7 @@ one without a handler is answered MAV_RESULT_UNSUPPORTED.
     MAV_CMD_MISSION_START                 start the maneuver (the mission, or the PTH_ path)
     MAV_CMD_DO_PAUSE_CONTINUE             param1 0 pause (hold on the path), 1 continue
     MAV_CMD_NAV_LAND                      land: hold the path point, descend, disarm on touchdown
+    MAV_CMD_DO_SET_HOME                   param1 1: home here; else the position of params 5-7
     MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN     param1 1: reboot (disarmed only)
     MAV_CMD_SET_MESSAGE_INTERVAL          param1 message id, param2 interval [us] (-1 off,
                                           0 default)
@@ -45,7 +47,9 @@ def param_int(x: float) -> int:
 
 @dataclass(frozen=True, slots=True)
 class Command:
-    """One command: its MAV_CMD id, params 1..7, and who sent it to whom."""
+    """One command: its MAV_CMD id, params 1..7, and who sent it to whom. From COMMAND_INT,
+    params 5 and 6 are its x and y (int32: degrees * 1e7 in global frames) and ``frame`` its
+    frame; from COMMAND_LONG ``frame`` is None and params 5 and 6 are floats (degrees)."""
 
     command: int
     params: tuple[float, ...]
@@ -53,6 +57,7 @@ class Command:
     target_component: int
     source_system: int
     source_component: int
+    frame: int | None = None
 
     @classmethod
     def from_long(cls, msg: Any) -> Command:
@@ -60,6 +65,22 @@ class Command:
                                       msg.param5, msg.param6, msg.param7),
                    int(msg.target_system), int(msg.target_component), msg.get_srcSystem(),
                    msg.get_srcComponent())
+
+    @classmethod
+    def from_int(cls, msg: Any) -> Command:
+        return cls(int(msg.command), (msg.param1, msg.param2, msg.param3, msg.param4,
+                                      float(msg.x), float(msg.y), msg.z),
+                   int(msg.target_system), int(msg.target_component), msg.get_srcSystem(),
+                   msg.get_srcComponent(), int(msg.frame))
+
+    @classmethod
+    def of(cls, msg: Any) -> Command:
+        return cls.from_int(msg) if msg.get_type() == "COMMAND_INT" else cls.from_long(msg)
+
+    def position(self) -> tuple[float, float, float]:
+        """(latitude, longitude [deg], altitude [m]) of params 5-7."""
+        scale = 1e-7 if self.frame is not None else 1.0
+        return self.params[4] * scale, self.params[5] * scale, self.params[6]
 
     @property
     def param1(self) -> float:
@@ -105,6 +126,8 @@ class CommandTarget(Protocol):
 
     def one_shot(self, mid: int) -> list[M.MAVLink_message]: ...
 
+    def enu_of(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]: ...
+
     def statustext(self, text: str, severity: int = ...) -> None: ...
 
 
@@ -128,6 +151,7 @@ class CommandDispatcher:
             M.MAV_CMD_MISSION_START: self._mission_start,
             M.MAV_CMD_DO_PAUSE_CONTINUE: self._pause_continue,
             M.MAV_CMD_NAV_LAND: self._land,
+            M.MAV_CMD_DO_SET_HOME: self._set_home,
             M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self._reboot,
             M.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_interval,
             M.MAV_CMD_REQUEST_MESSAGE: self._request_message,
@@ -135,10 +159,10 @@ class CommandDispatcher:
         }
 
     def handle(self, msg: Any, link: Link, addr: Any) -> None:
-        """Answer one COMMAND_LONG received on ``link`` from ``addr``."""
+        """Answer one COMMAND_LONG or COMMAND_INT received on ``link`` from ``addr``."""
         if msg.target_system not in (0, self.sysid) or msg.target_component not in (0, self.compid):
             return
-        cmd = Command.from_long(msg)
+        cmd = Command.of(msg)
         handler = self.table.get(cmd.command)
         out = handler(cmd, link) if handler is not None else Outcome(M.MAV_RESULT_UNSUPPORTED)
         if out.text:
@@ -190,6 +214,23 @@ class CommandDispatcher:
         core = self.target.core
         reason = core.land()
         return Outcome.refused(reason) if reason else Outcome.ok(core.landing_text())
+
+    def _set_home(self, cmd: Command, link: Link) -> Outcome:
+        t = self.target
+        if cmd.param1 == 1.0:
+            here = t.core.meas
+            if here is None:
+                return Outcome.refused("set home refused: no position yet",
+                                       M.MAV_RESULT_TEMPORARILY_REJECTED)
+            t.core.set_home(here.r)
+            return Outcome.ok("home set at the current position")
+        lat, lon, alt = cmd.position()
+        if not (all(math.isfinite(x) for x in (lat, lon, alt)) and -90.0 <= lat <= 90.0
+                and -180.0 <= lon <= 180.0):
+            return Outcome.refused(f"set home refused: lat {lat:g}, lon {lon:g}, alt {alt:g} is "
+                                   "not a position")
+        t.core.set_home(t.enu_of(lat, lon, alt))
+        return Outcome.ok(f"home set at lat {lat:.7f}, lon {lon:.7f}, alt {alt:.2f} m")
 
     def _reboot(self, cmd: Command, link: Link) -> Outcome:
         if param_int(cmd.param1) != 1:

@@ -1,32 +1,42 @@
 """Ground-station telemetry: which messages stream at what interval, and how they are built.
 
 Builders read a ``Snapshot`` of the firmware's state, never the firmware itself. Every stream
-runs on the firmware clock (the plant's clock in lockstep, the wall clock in
-real time) and waits at least its interval of wall time between sends; HEARTBEAT is sent at
-1 Hz of wall time so a ground station sees the vehicle even before the plant connects.
-Intervals are per link and settable with MAV_CMD_SET_MESSAGE_INTERVAL (interval in us; -1
-disables; 0 restores the default).
+runs on the firmware clock (the plant's clock in lockstep, the wall clock in real time) and
+waits at least its interval of wall time between sends; HEARTBEAT is sent at 1 Hz of wall time
+so a ground station sees the vehicle even before the plant connects. Intervals are per link and
+settable with MAV_CMD_SET_MESSAGE_INTERVAL (interval in us; -1 disables; 0 restores the
+default); no stream runs faster than MIN_INTERVAL_S.
+
+What a PX4 ground station or MAVSDK needs, at PX4's default rates (mavlink_main.cpp, "normal"
+mode): GLOBAL_POSITION_INT 5 Hz, GPS_RAW_INT 1 Hz (a simulated 3D fix: 10 satellites, HDOP 1),
+HOME_POSITION 0.5 Hz (and on request), EXTENDED_SYS_STATE 1 Hz (the landed state), BATTERY_STATUS
+0.5 Hz (fcu.modules.battery), VFR_HUD 4 Hz, ALTITUDE 1 Hz, SYS_STATUS 1 Hz with the sensor,
+battery and pre-arm bits MAVSDK's health() reads. Geodetic positions are the local ENU position
+about the origin HOME_LAT_E7/HOME_LON_E7/HOME_ALT (fcu.frames.enu_to_geodetic); home is the
+first position fix unless MAV_CMD_DO_SET_HOME moved it.
 
 Frames: positions and attitudes are sent in NED/FRD as MAVLink defines them (fcu.frames).
 NAMED_VALUE_FLOAT carries m_hat [kg], rho [-], w_s [1/s], v_s [1/s], sat_count (steps on
 which a guard saturated, fcu.control.outer_loop.SAT_*) and dropped (datagrams and messages
 dropped on every link, the count SYS_STATUS errors_comm clips at 65535); in real time also
 jitter_us (the largest period error since the previous report [us]) and overruns (a count).
-DEBUG_FLOAT_ARRAY named
-"maneuver" (off by default) carries one full telemetry row (groundstation.analysis.telemetry columns
-t..tau_z, t in data[0]) in float32, which ``gcs record`` asks for.
+DEBUG_FLOAT_ARRAY named "maneuver" (off by default) carries one full telemetry row
+(groundstation.analysis.telemetry columns t..tau_z, t in data[0]) in float32, which ``gcs
+record`` asks for.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu import frames
-from fcu.contracts import Measurement, VehicleStatus
+from fcu.contracts import Measurement, Vec3, VehicleStatus
 from fcu.control import ControllerState, Evaluation
 from fcu.mavlink import px4_modes
+from fcu.modules.battery import CRITICAL, LOW, BatteryState
 
 M = mavlink
 HEARTBEAT = M.MAVLINK_MSG_ID_HEARTBEAT
@@ -37,6 +47,13 @@ ATTITUDE_TARGET = M.MAVLINK_MSG_ID_ATTITUDE_TARGET
 POSITION_TARGET_LOCAL_NED = M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED
 NAMED_VALUE_FLOAT = M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT
 DEBUG_FLOAT_ARRAY = M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY
+GLOBAL_POSITION_INT = M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+GPS_RAW_INT = M.MAVLINK_MSG_ID_GPS_RAW_INT
+HOME_POSITION = M.MAVLINK_MSG_ID_HOME_POSITION
+EXTENDED_SYS_STATE = M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+BATTERY_STATUS = M.MAVLINK_MSG_ID_BATTERY_STATUS
+VFR_HUD = M.MAVLINK_MSG_ID_VFR_HUD
+ALTITUDE = M.MAVLINK_MSG_ID_ALTITUDE
 
 #: Default intervals [s] per message id (0 = off unless requested).
 DEFAULT_INTERVALS: dict[int, float] = {
@@ -47,6 +64,13 @@ DEFAULT_INTERVALS: dict[int, float] = {
     POSITION_TARGET_LOCAL_NED: 0.05,
     NAMED_VALUE_FLOAT: 0.1,
     DEBUG_FLOAT_ARRAY: 0.0,
+    GLOBAL_POSITION_INT: 0.2,
+    GPS_RAW_INT: 1.0,
+    HOME_POSITION: 2.0,
+    EXTENDED_SYS_STATE: 1.0,
+    BATTERY_STATUS: 2.0,
+    VFR_HUD: 0.25,
+    ALTITUDE: 1.0,
 }
 STREAMABLE = set(DEFAULT_INTERVALS) | {HEARTBEAT}
 MIN_INTERVAL_S = 0.001  # no stream runs faster than 1 kHz, whatever a client asks
@@ -124,6 +148,17 @@ class Snapshot:
     row: tuple[float, ...] | None  # the latest telemetry row
     row_usec: int
     store_ok: bool = True  # the parameter store saves (SYS_STATUS LOGGING health)
+    battery: BatteryState = field(default_factory=lambda: BatteryState(16.2, 0.0, 0.0, 1.0))
+    home: Vec3 | None = None  # ENU [m]
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)  # lat, lon [deg], alt AMSL [m]
+    ground_z: float = 0.0  # [m] ENU up: where the ground is (LND_ALT)
+    armable: bool = False  # the arming checks pass (SYS_STATUS PREARM_CHECK)
+    time_usec: int = 0  # the firmware clock [us]
+
+    def geodetic(self, r: Vec3) -> tuple[int, int, int]:
+        """(lat, lon [deg 1e7], alt AMSL [mm]) of an ENU position."""
+        lat, lon, alt = frames.enu_to_geodetic(r[0], r[1], r[2], *self.origin)
+        return round(lat * 1e7), round(lon * 1e7), round(alt * 1000.0)
 
 
 def heartbeat(status: VehicleStatus) -> M.MAVLink_heartbeat_message:
@@ -140,22 +175,117 @@ def heartbeat(status: VehicleStatus) -> M.MAVLink_heartbeat_message:
                                        px4_modes.custom_mode_of(status.mode), state, 3)
 
 
+#: What SYS_STATUS says is present (and enabled): the simulated sensors and the controllers.
+SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+           | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+           | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_AHRS)
+CONTROL = (M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+           | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+           | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+           | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
+PRESENT = (SENSORS | CONTROL | M.MAV_SYS_STATUS_LOGGING | M.MAV_SYS_STATUS_SENSOR_BATTERY
+           | M.MAV_SYS_STATUS_PREARM_CHECK)
+
+
+def _health(snap: Snapshot) -> int:
+    """Sensors and control healthy while the plant's state arrives (and the loop runs), the
+    store while it saves, the battery while it is not low, pre-arm while arming would pass
+    (always while armed, as MAVLink defines it)."""
+    bits = (SENSORS | CONTROL) if snap.plant_alive else 0
+    if snap.store_ok:
+        bits |= M.MAV_SYS_STATUS_LOGGING
+    if snap.battery.healthy:
+        bits |= M.MAV_SYS_STATUS_SENSOR_BATTERY
+    if snap.armable or snap.status.armed:
+        bits |= M.MAV_SYS_STATUS_PREARM_CHECK
+    return bits
+
+
 def _sys_status(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
-    control = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-               | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-               | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-               | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL)
-    sensors = control | M.MAV_SYS_STATUS_LOGGING  # LOGGING: the parameter store and the log
-    health = (control if snap.plant_alive else 0) | (
-        M.MAV_SYS_STATUS_LOGGING if snap.store_ok else 0)
+    b = snap.battery
     return [M.MAVLink_sys_status_message(
-        onboard_control_sensors_present=sensors, onboard_control_sensors_enabled=sensors,
-        onboard_control_sensors_health=health, load=min(1000, snap.load_permille),
-        voltage_battery=0, current_battery=-1, battery_remaining=-1,
+        onboard_control_sensors_present=PRESENT, onboard_control_sensors_enabled=PRESENT,
+        onboard_control_sensors_health=_health(snap), load=min(1000, snap.load_permille),
+        voltage_battery=min(65535, round(b.voltage * 1000.0)),
+        current_battery=min(32767, round(b.current * 100.0)),
+        battery_remaining=round(b.remaining * 100.0),
         drop_rate_comm=min(10000, snap.drop_rate_permyriad),
         errors_comm=min(65535, snap.dropped), errors_count1=min(65535, snap.missed),
         errors_count2=min(65535, snap.duplicates), errors_count3=min(65535, snap.resets),
         errors_count4=snap.overruns & 0xFFFF)]
+
+
+def _heading_cdeg(m: Measurement) -> int:
+    """Heading [cdeg, 0..35999] from the ENU yaw (north = 0, east = 9000)."""
+    return round(math.degrees(frames.euler_enu_to_ned(*m.eta)[2]) * 100.0) % 36000
+
+
+def _global_position(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
+    m = snap.meas
+    lat, lon, alt = snap.geodetic(m.r)
+    home_z = snap.home[2] if snap.home is not None else 0.0
+    vx, vy, vz = frames.enu_to_ned(m.v)
+    return [M.MAVLink_global_position_int_message(
+        t_ms, lat, lon, alt, round((m.r[2] - home_z) * 1000.0), round(vx * 100.0),
+        round(vy * 100.0), round(vz * 100.0), _heading_cdeg(m))]
+
+
+def _gps_raw(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
+    m = snap.meas
+    if m is None:  # a receiver without a fix
+        return [M.MAVLink_gps_raw_int_message(snap.time_usec, M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0,
+                                              65535, 65535, 0, 65535, 0)]
+    lat, lon, alt = snap.geodetic(m.r)
+    ground = math.hypot(m.v[0], m.v[1])
+    cog = round(math.degrees(math.atan2(m.v[0], m.v[1])) * 100.0) % 36000 if ground > 0.1 \
+        else 65535
+    return [M.MAVLink_gps_raw_int_message(
+        snap.time_usec, M.GPS_FIX_TYPE_3D_FIX, lat, lon, alt, 100, 150, round(ground * 100.0),
+        cog, 10, alt, 500, 800, 200, 0, 0)]
+
+
+def _home_position(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
+    if snap.home is None:
+        return []
+    lat, lon, alt = snap.geodetic(snap.home)
+    x, y, z = frames.enu_to_ned(snap.home)
+    return [M.MAVLink_home_position_message(lat, lon, alt, x, y, z, [1.0, 0.0, 0.0, 0.0],
+                                            0.0, 0.0, 0.0, snap.time_usec)]
+
+
+def _extended_sys_state(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
+    return [M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED,
+                                                 int(snap.status.landed))]
+
+
+def _battery_status(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
+    b = snap.battery
+    state = (M.MAV_BATTERY_CHARGE_STATE_CRITICAL if b.remaining <= CRITICAL
+             else M.MAV_BATTERY_CHARGE_STATE_LOW if b.remaining <= LOW
+             else M.MAV_BATTERY_CHARGE_STATE_OK)
+    voltages = [min(65534, round(b.voltage * 1000.0))] + [65535] * 9  # the pack in cell 0
+    return [M.MAVLink_battery_status_message(
+        0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, voltages,
+        min(32767, round(b.current * 100.0)), round(b.used_mah), -1,
+        round(b.remaining * 100.0), 0, state, [0, 0, 0, 0], 0, 0)]
+
+
+def _vfr_hud(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
+    m = snap.meas
+    ground = math.hypot(m.v[0], m.v[1])
+    throttle = round(100.0 * snap.ev.u / snap.thrust_max) if snap.ev is not None and \
+        snap.thrust_max > 0 else 0
+    return [M.MAVLink_vfr_hud_message(ground, ground, _heading_cdeg(m) // 100,
+                                      max(0, min(100, throttle)), snap.origin[2] + m.r[2],
+                                      m.v[2])]
+
+
+def _altitude(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
+    z = snap.meas.r[2]
+    amsl = snap.origin[2] + z
+    home_z = snap.home[2] if snap.home is not None else 0.0
+    return [M.MAVLink_altitude_message(snap.time_usec, amsl, amsl, z, z - home_z, math.nan,
+                                       z - snap.ground_z)]
 
 
 def _attitude(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
@@ -201,6 +331,13 @@ def _debug_row(snap: Snapshot, t_ms: int) -> list[M.MAVLink_message]:
 #: maneuver's evaluation; the builder)
 _BUILDERS = {
     SYS_STATUS: ("", _sys_status),
+    GPS_RAW_INT: ("", _gps_raw),
+    HOME_POSITION: ("", _home_position),
+    EXTENDED_SYS_STATE: ("", _extended_sys_state),
+    BATTERY_STATUS: ("", _battery_status),
+    GLOBAL_POSITION_INT: ("meas", _global_position),
+    VFR_HUD: ("meas", _vfr_hud),
+    ALTITUDE: ("meas", _altitude),
     ATTITUDE: ("meas", _attitude),
     LOCAL_POSITION_NED: ("meas", _local_position),
     ATTITUDE_TARGET: ("ev", _attitude_target),
