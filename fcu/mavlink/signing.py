@@ -3,8 +3,8 @@ the secret's handling, and which messages need a signature.
 
 The key file holds the 32-byte secret as 64 hexadecimal characters (whitespace or a newline
 around it allowed, nothing else). Make one with ``python -m fcu.mavlink.signing FILE`` (mode
-0600, from ``os.urandom``); the same file goes to ``fcu --signing-key FILE`` and to the ground station
-(``gcs ... --signing-key FILE``, ``gcs sitl ... --signing-key FILE``).
+0600, from ``os.urandom``); the same file goes to ``fcu --signing-key FILE`` and to the
+ground station (``gcs ... --signing-key FILE``, ``gcs sitl ... --signing-key FILE``).
 
 The secret never leaves the process: it is not logged, printed, streamed or written anywhere,
 and ``SigningKey`` (the ``bytes`` that ``load_key`` returns) renders as ``<signing key>`` in any
