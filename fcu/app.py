@@ -541,10 +541,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="where the remote ports are (default 127.0.0.1)")
     ap.add_argument("--gcs-port", type=udp_port("--gcs-port"), default=None, metavar="PORT",
                     help="remote port of the ground-station link, where a ground station "
-                         "listens (default 14550, QGroundControl's)")
+                         "listens (default 14550, QGroundControl's; 0: none)")
     ap.add_argument("--api-port", type=udp_port("--api-port"), default=None, metavar="PORT",
                     help="remote port of the API/offboard link (default 14540 + instance, "
-                         "MAVSDK's)")
+                         "MAVSDK's; 0: none)")
     ap.add_argument("--gcs-local-port", type=udp_port("--gcs-local-port"), default=None,
                     metavar="PORT", help="local port of the ground-station link, which "
                     "answers whoever talks to it (default 18570 + instance)")
@@ -575,10 +575,9 @@ def _endpoints(args: argparse.Namespace) -> tuple[Endpoint, Endpoint]:
     gcs, api = px4_endpoints(args.sysid - 1, args.bind, args.remote_host)
 
     def port(default: Endpoint, local: int | None, remote: int | None) -> Endpoint:
-        return Endpoint(default.name, (args.bind, local if local is not None
-                                       else default.local[1]),
-                        (args.remote_host, remote if remote is not None
-                         else default.remote[1]))
+        r = default.remote[1] if remote is None else remote
+        return Endpoint(default.name, (args.bind, default.local[1] if local is None else local),
+                        (args.remote_host, r) if r else None)  # remote 0: send nowhere unasked
 
     return (port(gcs, args.gcs_local_port, args.gcs_port),
             port(api, args.api_local_port, args.api_port))

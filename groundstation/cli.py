@@ -15,6 +15,7 @@ nothing is written), 1 a run that failed, 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 
 from groundstation import bench_command, commands, offline, sitl, watch
@@ -42,6 +43,10 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -57,5 +62,14 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
-if __name__ == "__main__":
+def entry() -> None:
+    """The ``gcs`` program. SIGTERM (kill, a service manager) and SIGHUP (the terminal closed)
+    end a command as Ctrl-C does, its processes stopped and its outputs kept, instead of an exit
+    that would leave the firmware and plant it started running."""
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
     sys.exit(main())
+
+
+if __name__ == "__main__":
+    entry()

@@ -236,15 +236,17 @@ def fly(f: Flight, progress: Any = None, cancel: threading.Event | None = None) 
             res, _ = upload_scenario(client, f.sc, alive=stack.alive)
             if not res.ok:
                 raise ClientError("upload refused: " + res.refusals())
-            if f.serve:
+            if f.serve:  # Ctrl-C ends serving as its duration does: the outputs are kept
                 wall = _serve(stack, client, f.duration)
+                for c in stack.children:
+                    c.check()
             else:
                 client.set_message_interval(MSG_DEBUG_FLOAT_ARRAY, 20000)
                 _start_maneuver(stack, client)
                 wall = _follow(stack, client, f.duration, progress)
                 if client.disarm() != 0:
                     raise ClientError("disarm refused: " + _last(client))
-            stack.alive()
+                stack.alive()
             stop_children(stack.children)
             rows, meta = stack.onboard_rows()
             return {"rows": rows, "wall": wall, "changed": res.changed, "meta": meta,

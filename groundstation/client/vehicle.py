@@ -402,10 +402,13 @@ class VehicleClient:
                           + (f" ({_reason(texts, name)})" if texts else ""))
 
     # -- commands -------------------------------------------------------------------------
-    def command(self, cmd: int, *params: float, timeout: float = 1.0, retries: int = 3) -> int:
+    def command(self, cmd: int, *params: float, timeout: float = 1.0, retries: int = 3,
+                frame: int | None = None) -> int:
         """Send COMMAND_LONG ``cmd`` with up to 7 params; return the MAV_RESULT of its
         COMMAND_ACK. Retried with an incremented confirmation on timeout; ClientError if no
-        ACK comes. ``last_reason`` holds the STATUSTEXT(s) received meanwhile (or None)."""
+        ACK comes. ``last_reason`` holds the STATUSTEXT(s) received meanwhile (or None).
+        ``frame``: send COMMAND_INT in that MAV_FRAME instead, params 5 and 6 as its int32 x, y
+        (degrees * 1e7 in the global frames)."""
         if len(params) > 7:
             raise ValueError("COMMAND_LONG has 7 parameters")
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
@@ -413,8 +416,13 @@ class VehicleClient:
         texts: list[str] = []
         self.last_reason = None
         for confirmation in range(max(1, retries)):
-            self.send(M.MAVLink_command_long_message(self.target_system, self.target_component,
-                                                     cmd, confirmation, *p))
+            if frame is None:
+                self.send(M.MAVLink_command_long_message(
+                    self.target_system, self.target_component, cmd, confirmation, *p))
+            else:  # COMMAND_INT has no confirmation field: a retry is the same message
+                self.send(M.MAVLink_command_int_message(
+                    self.target_system, self.target_component, frame, cmd, 0, 0, *p[:4],
+                    round(p[4]), round(p[5]), p[6]))
             deadline = time.monotonic() + timeout
             while True:
                 ack = self._wait_for(lambda m: m.get_type() == "COMMAND_ACK"

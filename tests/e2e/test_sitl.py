@@ -139,11 +139,14 @@ def test_sitl_reports_a_dead_process_and_cleans_up(tmp_path, victim):
     assert_ports_free(ports)
 
 
-def test_sitl_ctrl_c_stops_everything(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_sitl_ctrl_c_stops_everything(tmp_path, sig):
+    """Ctrl-C, and kill's SIGTERM and a closed terminal's SIGHUP as well (before, those two
+    ended gcs at once and left its fcu and sim-bridge running)."""
     ports = free_ports(3)
     p, _ = _start_sitl(tmp_path, ports)
     try:
-        p.send_signal(signal.SIGINT)
+        p.send_signal(sig)
         out, err = p.communicate(timeout=30)
     finally:
         kill(p)
