@@ -55,7 +55,7 @@ from fcu.contracts import ActuatorOutputs, Severity
 from fcu.frames import geodetic_to_enu
 from fcu.mavlink.link import Addr, UdpLink
 from fcu.modules.core import FirmwareCore
-from fcu.modules.gcs import streams
+from fcu.modules.gcs import offboard, streams
 from fcu.modules.gcs.commands import CommandDispatcher
 from fcu.modules.gcs.links import Endpoint, GcsLink, GroundStations, px4_endpoints
 from fcu.modules.gcs.missions import Missions
@@ -84,6 +84,7 @@ STALL_REPORT_S = 5.0  # after a stall, SYS_STATUS shows the control unhealthy th
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
 
 
@@ -157,6 +158,7 @@ class Firmware:
         self.fw_time = 0.0  # firmware clock [s]: the plant's in lockstep, the wall's in real time
         self.stop_requested = False
         self.handler_errors = 0  # messages whose handling raised (counted, dropped)
+        self._setpoint_refused = -math.inf  # when a refused setpoint was last reported
         self.loop = LoopStats()
         self.spin = DEFAULT_SPIN_US / 1e6  # real time: [s] before a tick spent polling, awake
         self.gcs_heard_ever = False  # a ground station has talked to us since start-up
@@ -410,11 +412,28 @@ class Firmware:
                 self.params.handle(msg, addr, now)
             elif mtype.startswith("MISSION_"):
                 self.missions.server.handle(msg, addr, now)
+            elif mtype == "SET_POSITION_TARGET_LOCAL_NED":
+                self._setpoint(msg)
         except Exception as e:  # noqa: BLE001 - the firmware never dies of a message
             g.link.stats.drop(f"handler-{type(e).__name__}")
             self.handler_errors += 1
             if self.handler_errors <= 3:
                 self.statustext(f"{mtype} dropped: {type(e).__name__}: {e}")
+
+    def _setpoint(self, msg: M.MAVLink_message) -> None:
+        """An offboard setpoint for this vehicle: to the core (a refusal said once a second)."""
+        if msg.target_system not in (0, self.sysid):
+            return
+        core = self.core
+        here = core.meas.r if core.meas is not None else (0.0, 0.0, 0.0)
+        sp = offboard.decode(msg, here, core.values["LND_ALT"])
+        if isinstance(sp, str):
+            now = time.monotonic()
+            if now - self._setpoint_refused >= 1.0:
+                self._setpoint_refused = now
+                self.statustext(sp)
+            return
+        core.offboard_setpoint(*sp)
 
     def _poll(self, timeout: float, deadline: float | None = None) -> None:
         """Wait up to ``timeout`` [s] for datagrams and handle them: the plant's first, then

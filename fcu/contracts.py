@@ -114,9 +114,12 @@ class Reference(Protocol):
 class FlightMode(enum.Enum):
     """The commander's modes (PX4's custom modes on the wire, fcu.mavlink.px4_modes)."""
 
-    HOLD = "hold"  # not flying a task: the vehicle waits (PX4 AUTO.LOITER)
+    HOLD = "hold"  # holding a point, or flying to one (goto); idle on the ground (AUTO.LOITER)
     MANEUVER = "maneuver"  # the paper's maneuver or a waypoint mission (PX4 AUTO.MISSION)
     LAND = "land"  # descending to touchdown, then disarm (PX4 AUTO.LAND)
+    TAKEOFF = "takeoff"  # climbing to the takeoff altitude, then HOLD (PX4 AUTO.TAKEOFF)
+    RTL = "rtl"  # climb, fly home, descend, land (PX4 AUTO.RTL)
+    OFFBOARD = "offboard"  # following SET_POSITION_TARGET_LOCAL_NED setpoints (PX4 OFFBOARD)
 
 
 class Severity(enum.IntEnum):

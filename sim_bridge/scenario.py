@@ -47,7 +47,7 @@ from fcu.platform.argtypes import RATE_HZ
 from sim_bridge.plant import GROUND_Z, VEHICLE, PlantParams, VehicleState, make_state
 
 TOP_KEYS = {"name", "description", "vehicle", "initial", "controller", "limits", "path", "speed",
-            "yaw", "landing", "battery", "mission", "run"}
+            "yaw", "landing", "battery", "modes", "rtl", "mission", "run"}
 
 
 class ScenarioError(ValueError):
@@ -319,7 +319,7 @@ def _mission(vals: _Values, doc: dict) -> tuple:
     for k, x in mis.items():
         if k != "waypoints":
             vals.put(f"mission.{k}", x)
-    if "mission" not in doc:
+    if "mission" not in doc or "waypoints" not in mis:  # MIS_ values alone
         return ()
     wps = mis.get("waypoints")
     if not isinstance(wps, list) or len(wps) < 2:
@@ -366,7 +366,7 @@ def parse_scenario(doc: dict, source: str) -> Scenario:
     plant = _plant(source, doc)
     initial, stand = _initial(source, doc)
     vals = _Values(source, ptable.BY_KEY)
-    for section in ("controller", "limits", "yaw", "landing", "battery"):
+    for section in ("controller", "limits", "yaw", "landing", "battery", "modes", "rtl"):
         vals.section(doc, section)
     _speed(vals, doc)
     _path(vals, doc)

@@ -15,22 +15,41 @@ MAN_G / k_hat along body z, with zero torque; when states arrive again the first
 re-anchors the maneuver clock, so the maneuver continues where it was, as if the blackout had
 not happened (``failsafe_clear``). A plant that restarted (``plant_reset``) stops the maneuver.
 
+Flight modes (fcu.modules.commander, fcu.modules.navigator.modes): ``start`` (the maneuver or
+the mission), ``takeoff``, ``hold``, ``goto``, ``land``, ``rtl``, ``offboard`` and
+``set_mode``, each refused with a reason or flown as legs by the navigator; a flight that
+begins on the ground starts the controller there (rho = 0, k_hat = MAN_KHAT0), a mode changed in
+the air joins the new legs onto the reference where it stops. Touchdown stops the controller;
+auto-disarm follows (COM_DISARM_LAND, COM_DISARM_PRFLT). Offboard setpoints older than
+COM_OF_LOSS_T are lost: the vehicle holds.
+
 Time: time_usec is the frame clock [us]; t = (time_usec - t0) / 1e6 where t0 is the step at
-which the maneuver started (t = 0 in every output).
+which the flight started (t = 0 in every output).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 
 from fcu import params as ptable
-from fcu.contracts import ZERO_WRENCH, Measurement, Severity, Vec3, VehicleStatus, Wrench
+from fcu.contracts import (
+    ZERO_WRENCH,
+    FlightMode,
+    Measurement,
+    Severity,
+    Vec3,
+    VehicleStatus,
+    Wrench,
+)
 from fcu.control import ControllerConfig, ControllerState, Evaluation
 from fcu.modules.battery import Battery
-from fcu.modules.commander import Commander
+from fcu.modules.commander import ON_GROUND_MARGIN_M, TAKEN_OFF_M, Commander
 from fcu.modules.controller import Controller
-from fcu.modules.navigator import Navigator
+from fcu.modules.navigator import LAND_TOUCH_M, Navigator
+from fcu.modules.navigator import modes as nav_modes
 from fcu.modules.navigator.mission import MissionPlan
+from fcu.modules.navigator.modes import LegSpec
 
 Row = tuple[float, ...]
 Notify = Callable[..., None]  # notify(text, severity=Severity.WARNING)
@@ -67,6 +86,11 @@ class FirmwareCore:
         self.frozen = False  # plant-link failsafe: controller and maneuver clock frozen
         self._start_pending = False
         self._resync = False  # the next step re-anchors the maneuver clock after a failsafe
+        # offboard: the last setpoint (position, velocity [ENU], yaw [rad ENU]; None: not
+        # given), when it came [s firmware time], and the one being flown
+        self.setpoint: tuple[Vec3 | None, Vec3 | None, float | None] | None = None
+        self.setpoint_s = -math.inf
+        self.flown_setpoint: tuple | None = None
         self.navigator.path_verdict()  # checked now, at boot, not in the first start's tick
 
     # -- what the other modules read ------------------------------------------------------
@@ -84,7 +108,16 @@ class FirmwareCore:
 
     @property
     def landing(self) -> bool:
-        return self.navigator.descent is not None
+        return self.running and self.navigator.landing
+
+    @property
+    def mode(self) -> FlightMode:
+        return self.commander.mode
+
+    @property
+    def now_s(self) -> float:
+        """The firmware clock at the last step [s] (0 before the first)."""
+        return (self.last_usec or 0) / 1e6
 
     @property
     def cfg(self) -> ControllerConfig:
@@ -119,7 +152,13 @@ class FirmwareCore:
 
     def status(self) -> VehicleStatus:
         m = self.meas
-        return self.commander.status(None if m is None else m.r[2], self.values["LND_ALT"])
+        return self.commander.status(None if m is None else m.r[2], self.values["LND_ALT"],
+                                     self.landing)
+
+    def on_ground(self) -> bool:
+        """The vehicle is on the ground (within ON_GROUND_MARGIN_M of LND_ALT)."""
+        m = self.meas
+        return m is not None and m.r[2] <= self.values["LND_ALT"] + ON_GROUND_MARGIN_M
 
     # -- parameters and commands ----------------------------------------------------------
     def set_params(self, values: Mapping[str, float]) -> None:
@@ -130,8 +169,9 @@ class FirmwareCore:
         self.battery.configure(self.values)
 
     def param_locked(self, name: str) -> str | None:
-        """Why parameter ``name`` cannot change now, or None."""
-        if self.running and name.startswith(LOCKED_IN_FLIGHT):
+        """Why parameter ``name`` cannot change now, or None (a mode's legs keep what they
+        were built with, so only the maneuver's path locks its parameters)."""
+        if self.running and not self.navigator.on_legs and name.startswith(LOCKED_IN_FLIGHT):
             return f"{name} cannot change while the maneuver runs"
         return None
 
@@ -159,9 +199,17 @@ class FirmwareCore:
         problem = self.navigator.flight_problem(values, m_hat)
         return f"{changed}: {problem} ({at})" if problem else None
 
-    def set_mission(self, plan: MissionPlan | None) -> None:
-        """Fly ``plan`` (None: the PTH_ path) from the next start on."""
+    def set_mission(self, plan: MissionPlan | None) -> bool:
+        """Store ``plan`` (None: the PTH_ path) for the next start. If a mission is flying, the
+        vehicle stops where it is and flies the new plan from its first item; returns whether
+        it did."""
         self.navigator.set_mission(plan)
+        nav = self.navigator
+        if plan is None or not self.running or self.mode is not FlightMode.MANEUVER \
+                or nav.flying is None:
+            return False
+        nav.switch(self._mission_specs(plan, landed=False), self._rho(), self.t, plan)
+        return True
 
     def path_verdict(self) -> str | None:
         """Why the PTH_ path cannot be flown, or None (cached per parameter set)."""
@@ -174,30 +222,180 @@ class FirmwareCore:
 
     def arm(self) -> str | None:
         """Arm; returns a refusal reason or None."""
-        return self.commander.arm(self.values)
+        return self.commander.arm(self.values, self.now_s)
 
     def set_home(self, r: Vec3) -> None:
         """Home is now ``r`` [m, ENU] (MAV_CMD_DO_SET_HOME)."""
         self.home = (float(r[0]), float(r[1]), float(r[2]))
 
     def disarm(self) -> None:
-        """Disarm; ends a running maneuver."""
+        """Disarm; ends a running flight."""
         self.stop()
         self.commander.disarm()
 
+    # -- the flight modes -------------------------------------------------------------------
+    def _rho(self) -> float:
+        return self.controller.st.rho
+
+    def _home(self) -> Vec3:
+        if self.home is not None:
+            return self.home
+        m = self.meas
+        return m.r if m is not None else (0.0, 0.0, self.values["LND_ALT"])
+
+    def _here(self) -> Vec3:
+        """Where the reference is (in flight) or the vehicle (on the ground) [m, ENU]."""
+        if self.running:
+            return self.navigator.reference.geometry(self._rho(), self.t)[0]
+        m = self.meas
+        return m.r if m is not None else self._home()
+
+    def _mission_specs(self, plan: MissionPlan, landed: bool) -> list[LegSpec]:
+        return nav_modes.mission_legs(plan, self._here(), self._home(), landed, self.values)
+
+    def _fly(self, mode: FlightMode, specs: list[LegSpec], plan: MissionPlan | None = None
+             ) -> str | None:
+        """Fly ``specs`` in ``mode``: from the ground or a stand (the controller starts), or
+        from where the reference is in flight (stop, then join). Returns a refusal or None."""
+        c = self.commander
+        if c.running:
+            self.navigator.switch(specs, self._rho(), self.t, plan)
+            c.mode = mode
+            c.paused = False
+            return None
+        m = self.meas
+        if m is None:
+            return f"{mode.value} refused: no position from the plant yet"
+        c.start(mode)
+        self._start_pending = True
+        self.navigator.begin(specs, m.r, m.eta[2], 0.0, plan)
+        return None
+
     def start(self) -> str | None:
-        """Start the maneuver at the next step; returns a refusal reason or None. Without a
-        mission the PTH_ path must pass Assumption 1 and the flyability check."""
-        reason = self.commander.start_refusal()
+        """MAV_CMD_MISSION_START / AUTO.MISSION: fly the stored mission, or without one the PTH_
+        path (which must pass Assumption 1 and the flyability check). From a stand or hover
+        start (not on the ground) a mission of waypoints is the one spline from its first
+        waypoint, as before the modes; on the ground a takeoff comes first; in the air the
+        mission joins where the reference stops. Returns a refusal reason or None."""
+        c = self.commander
+        reason = c.start_refusal()
         if reason:
             return reason
+        plan = self.navigator.mission
+        if c.running:
+            if plan is None:
+                return ("start refused: the PTH_ path is flown from a start on the ground or "
+                        "a stand, not from another mode (upload a mission to fly it from here)")
+            return self._fly(FlightMode.MANEUVER, self._mission_specs(plan, False), plan)
+        if plan is not None and (plan.path is None or self.on_ground()):
+            return self._fly(FlightMode.MANEUVER,
+                             self._mission_specs(plan, self.on_ground()), plan)
         problem = self.navigator.start_problem()
         if problem:
             return f"start refused: {problem}"
-        self.commander.start()
+        c.start()
         self._start_pending = True
         self.navigator.start()
         return None
+
+    def takeoff(self, z: float | None = None) -> str | None:
+        """MAV_CMD_NAV_TAKEOFF: climb to ENU height ``z`` [m] (None: MIS_TAKEOFF_ALT above
+        home) where the vehicle is, then hold. Returns a refusal reason or None."""
+        reason = self.commander.mode_refusal(FlightMode.TAKEOFF, "takeoff")
+        if reason:
+            return reason
+        m = self.meas
+        if m is None:
+            return "takeoff refused: no position from the plant yet"
+        if z is None:
+            z = self._home()[2] + self.values["MIS_TAKEOFF_ALT"]
+        if not math.isfinite(z) or z <= m.r[2] + 0.1:
+            return (f"takeoff refused: the takeoff altitude ({z:.2f} m) is not above the "
+                    f"vehicle ({m.r[2]:.2f} m)")
+        return self._fly(FlightMode.TAKEOFF, nav_modes.takeoff_legs(z, self.values))
+
+    def hold(self) -> str | None:
+        """AUTO.LOITER: stop where the reference is and hold (on the ground or disarmed:
+        nothing flies, the mode is HOLD)."""
+        c = self.commander
+        if c.running:
+            self.navigator.switch([LegSpec("hold", label="holding")], self._rho(), self.t)
+        c.mode = FlightMode.HOLD
+        c.paused = False
+        return None
+
+    def goto(self, target: Vec3, yaw: float | None = None, speed: float | None = None
+             ) -> str | None:
+        """MAV_CMD_DO_REPOSITION: fly straight to ``target`` [m, ENU] and hold there, turning
+        to ``yaw`` [rad, ENU] (None: keep the heading), at ``speed`` [m/s] along the line
+        (None: MPC_XY_CRUISE with the vertical limits). Returns a refusal reason or None."""
+        c = self.commander
+        if not c.armed:
+            return "goto refused: not armed"
+        if not c.running:
+            return "goto refused: not flying (take off first)"
+        if not all(math.isfinite(x) for x in target):
+            return "goto refused: the target is not a position"
+        if target[2] < self.values["LND_ALT"]:
+            return (f"goto refused: the target ({target[2]:.2f} m) is below the ground "
+                    f"(LND_ALT = {self.values['LND_ALT']:g} m)")
+        return self._fly(FlightMode.HOLD, nav_modes.goto_legs(target, yaw, cruise=speed or 0.0))
+
+    def land(self) -> str | None:
+        """Land: stop where the reference is, then descend straight down (MPC_Z_VEL_MAX_DN
+        high, MPC_LAND_SPEED low); at touchdown (z <= LND_ALT + LAND_TOUCH_M) the controller
+        stops and the vehicle disarms COM_DISARM_LAND later."""
+        reason = self.commander.land_refusal()
+        if reason:
+            return reason
+        return self._fly(FlightMode.LAND, nav_modes.land_legs())
+
+    def rtl(self) -> str | None:
+        """MAV_CMD_NAV_RETURN_TO_LAUNCH: climb to RTL_RETURN_ALT above home (if lower), fly
+        home, descend to RTL_DESCEND_ALT, land."""
+        reason = self.commander.mode_refusal(FlightMode.RTL, "return")
+        if reason:
+            return reason
+        return self._fly(FlightMode.RTL,
+                         nav_modes.rtl_legs(self._here(), self._home(), self.values))
+
+    def offboard_setpoint(self, position: Vec3 | None, velocity: Vec3 | None,
+                          yaw: float | None) -> None:
+        """A SET_POSITION_TARGET_LOCAL_NED setpoint (ENU position [m] or velocity [m/s], yaw
+        [rad ENU]; None where the message ignores it), at the current firmware time. Flown at
+        once in OFFBOARD if it differs from the one being flown."""
+        self.setpoint = (position, velocity, yaw)
+        self.setpoint_s = self.now_s
+        if self.running and self.mode is FlightMode.OFFBOARD and self.setpoint != \
+                self.flown_setpoint:
+            self.flown_setpoint = self.setpoint
+            self.navigator.switch(nav_modes.offboard_legs(*self.setpoint), self._rho(), self.t)
+
+    def offboard(self) -> str | None:
+        """OFFBOARD: follow the setpoints; as in PX4 they must stream before the switch (one
+        within COM_OF_LOSS_T). Returns a refusal reason or None."""
+        reason = self.commander.mode_refusal(FlightMode.OFFBOARD, "offboard")
+        if reason:
+            return reason
+        if self.setpoint is None or self.now_s - self.setpoint_s > self.values["COM_OF_LOSS_T"]:
+            return ("offboard refused: no setpoint stream (SET_POSITION_TARGET_LOCAL_NED "
+                    f"within COM_OF_LOSS_T = {self.values['COM_OF_LOSS_T']:g} s)")
+        self.flown_setpoint = self.setpoint
+        return self._fly(FlightMode.OFFBOARD, nav_modes.offboard_legs(*self.setpoint))
+
+    def set_mode(self, mode: FlightMode) -> str | None:
+        """MAV_CMD_DO_SET_MODE with a PX4 custom mode: the command of that mode."""
+        if mode is FlightMode.HOLD:
+            return self.hold()
+        if mode is FlightMode.MANEUVER:
+            return self.start()
+        if mode is FlightMode.TAKEOFF:
+            return self.takeoff()
+        if mode is FlightMode.LAND:
+            return self.land()
+        if mode is FlightMode.RTL:
+            return self.rtl()
+        return self.offboard()
 
     def pause(self) -> str | None:
         """Bring v_s smoothly to zero over SPD_RAMP_T: the vehicle holds on the path."""
@@ -217,19 +415,8 @@ class FirmwareCore:
         self.commander.paused = False
         return None
 
-    def land(self) -> str | None:
-        """Land: hold the path point (v_s ramps to zero over SPD_RAMP_T, as a pause) and lower
-        the reference from there at LND_SPEED [m/s]; on touchdown (z <= LND_ALT +
-        LAND_TOUCH_M) the maneuver ends and the vehicle disarms."""
-        reason = self.commander.land_refusal()
-        if reason:
-            return reason
-        self.navigator.land(self.t, held=self.commander.paused)
-        self.commander.land()
-        return None
-
     def stop(self) -> None:
-        """End the maneuver; outputs go to zero and the plant is held."""
+        """End the flight; outputs go to zero and the plant is held."""
         self.commander.stop()
         self.navigator.stop()
         self._start_pending = False
@@ -247,8 +434,8 @@ class FirmwareCore:
 
     def landing_text(self) -> str:
         v = self.values
-        return (f"landing: descending at {v['LND_SPEED']:g} m/s to LND_ALT = "
-                f"{v['LND_ALT']:g} m")
+        return (f"landing: descending at {v['MPC_LAND_SPEED']:g} m/s (MPC_LAND_SPEED) to "
+                f"LND_ALT = {v['LND_ALT']:g} m")
 
     # -- the ground-station link failsafe ---------------------------------------------------
     def gcs_lost(self, action: str) -> None:
@@ -269,6 +456,8 @@ class FirmwareCore:
             if not self.landing and self.land() is None:
                 self.notify(f"ground station link lost: {self.landing_text()} ({at})",
                             Severity.CRITICAL)
+        elif c.mode is not FlightMode.MANEUVER:
+            self.hold()
         else:
             if not self.paused:
                 self.pause()
@@ -310,6 +499,57 @@ class FirmwareCore:
             self.frozen = False
             self._resync = True
 
+    # -- the modes, per step ------------------------------------------------------------
+    def _modes_step(self, t: float, m: Measurement) -> None:
+        """Legs: begin and end them, say so, change the mode where a leg says, take-off
+        detection, the offboard setpoint timeout."""
+        c, nav, v = self.commander, self.navigator, self.values
+        nav.update(self._rho(), t, m.r)
+        for spec in nav.began:
+            if spec.mode is not None:
+                c.mode = spec.mode
+            if spec.label:
+                self.notify(spec.label, Severity.INFO)
+        nav.began.clear()
+        if nav.just_done:
+            nav.just_done = False
+            if c.mode is FlightMode.TAKEOFF:
+                c.mode = FlightMode.HOLD
+                self.notify(f"takeoff complete at {m.r[2]:.2f} m: holding", Severity.INFO)
+            elif c.mode is FlightMode.HOLD:
+                self.notify("holding", Severity.INFO)
+        if not c.took_off and m.r[2] > v["LND_ALT"] + TAKEN_OFF_M:
+            c.took_off = True
+        if c.mode is FlightMode.OFFBOARD and self.now_s - self.setpoint_s > v["COM_OF_LOSS_T"]:
+            self.flown_setpoint = None
+            self.hold()
+            self.notify(f"offboard setpoints lost (none for COM_OF_LOSS_T = "
+                        f"{v['COM_OF_LOSS_T']:g} s): holding", Severity.CRITICAL)
+
+    def _set_down(self, ev: Evaluation, m: Measurement) -> bool:
+        """A flight put the vehicle down without a landing (a setpoint or goto at the ground's
+        height): on the ground, at rest vertically, its reference there too, after a takeoff."""
+        ground = self.values["LND_ALT"] + LAND_TOUCH_M
+        return (self.commander.took_off and m.r[2] <= ground and ev.r_d[2] <= ground
+                and abs(m.v[2]) < 0.2)
+
+    def _touchdown(self, t: float, m: Measurement) -> None:
+        """A landing reached the ground: motors off, the mission item reached, disarm now or
+        COM_DISARM_LAND later."""
+        self.commander.touched_down(self.now_s, t)
+        self.navigator.landed()
+        self.navigator.stop()
+        self.reply = ZERO_WRENCH
+        delay = self.values["COM_DISARM_LAND"]
+        at = f"landed at t = {t:.3f} s (z = {m.r[2]:.3f} m)"
+        if delay == 0.0:
+            self.notify(f"{at}: disarmed")
+            self.disarm()
+        elif delay < 0.0:
+            self.notify(f"{at}: staying armed (COM_DISARM_LAND = {delay:g})")
+        else:
+            self.notify(f"{at}: disarming in {delay:g} s (COM_DISARM_LAND)")
+
     # -- the step -------------------------------------------------------------------------
     def step(self, time_usec: int, m: Measurement) -> Wrench:
         """Run one step at frame time ``time_usec`` [us] (newer than the last); returns the
@@ -323,14 +563,52 @@ class FirmwareCore:
             self.battery.step((time_usec - last) / 1e6, self.reply.u, self.commander.armed)
         if self.home is None:  # the first fix is home, as PX4 sets it
             self.home = m.r
-        if not self.commander.running:
+        c = self.commander
+        if not c.running:
+            self._idle()
             return self.reply
+        t = self._advance(time_usec, last)
+        nav = self.navigator
+        if nav.on_legs:
+            self._modes_step(t, m)
+            if not c.running:
+                return self.reply
         ctl = self.controller
+        ev = ctl.evaluate(nav.reference, m, t)
+        if ev is None:
+            self.notify("non-finite controller output: maneuver stopped, outputs zeroed")
+            self.stop()
+            return self.reply
+        self.reply = ev.wrench
+        if nav.touched_down(m.r[2]) or self._set_down(ev, m):
+            self._touchdown(t, m)
+            return self.reply
+        st = ctl.st
+        nav.track(st.rho)
+        if self.log_row is not None:
+            r, rd, eta, tau = m.r, ev.r_d, m.eta, ev.tau
+            self.log_row((t, r[0], r[1], r[2], rd[0], rd[1], rd[2], eta[0], eta[1], eta[2],
+                          ev.phi_d, ev.theta_d, ev.psi_d, st.rho, ev.rho_dot, ev.v_s,
+                          1.0 / st.k_hat, ev.u, tau[0], tau[1], tau[2]))
+        return self.reply
+
+    def _idle(self) -> None:
+        """Not flying: the auto-disarm timers (COM_DISARM_LAND, COM_DISARM_PRFLT)."""
+        reason = self.commander.auto_disarm_due(self.now_s, self.on_ground(), self.values)
+        if reason:
+            self.notify(reason, Severity.INFO)
+            self.disarm()
+
+    def _advance(self, time_usec: int, last: int | None) -> float:
+        """Move the controller on to ``time_usec`` (or start it, at a flight's first step);
+        the maneuver time [s]."""
+        ctl = self.controller
+        nav = self.navigator
         if self._start_pending or last is None:
             self._start_pending = False
             self._resync = False
             self.t0_usec = time_usec
-            rho0 = 0.0 if self.navigator.flying is not None else self.values["MAN_RHO0"]
+            rho0 = 0.0 if nav.flying is not None or nav.on_legs else self.values["MAN_RHO0"]
             ctl.reset(self.values["MAN_KHAT0"], rho0)
         elif self._resync:
             # after a failsafe: the maneuver clock skips the blackout (t continues from where it
@@ -340,23 +618,4 @@ class FirmwareCore:
             ctl.advance(self.expected_dt_us / 1e6)
         else:
             ctl.advance((time_usec - last) / 1e6)
-        t = (time_usec - self.t0_usec) / 1e6
-        ev = ctl.evaluate(self.navigator.reference, m, t)
-        if ev is None:
-            self.notify("non-finite controller output: maneuver stopped, outputs zeroed")
-            self.stop()
-            return self.reply
-        self.reply = ev.wrench
-        if self.navigator.touched_down(m.r[2]):
-            self.commander.landed_at = t
-            self.notify(f"landed at t = {t:.3f} s (z = {m.r[2]:.3f} m): disarmed")
-            self.disarm()
-            return self.reply
-        st = ctl.st
-        self.navigator.track(st.rho)
-        if self.log_row is not None:
-            r, rd, eta, tau = m.r, ev.r_d, m.eta, ev.tau
-            self.log_row((t, r[0], r[1], r[2], rd[0], rd[1], rd[2], eta[0], eta[1], eta[2],
-                          ev.phi_d, ev.theta_d, ev.psi_d, st.rho, ev.rho_dot, ev.v_s,
-                          1.0 / st.k_hat, ev.u, tau[0], tau[1], tau[2]))
-        return self.reply
+        return (time_usec - self.t0_usec) / 1e6

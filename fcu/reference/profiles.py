@@ -62,26 +62,6 @@ class SpeedScale:
 
 
 @dataclass(frozen=True, slots=True)
-class Descent:
-    """A landing: the reference r_d(rho) lowered by dz(t), which starts at t0 with zero speed and
-    reaches the descent ``speed`` [m/s] after T [s] with constant acceleration (C1):
-    dz = speed tau^2 / (2 T) for tau = t - t0 < T, then speed (tau - T / 2)."""
-
-    t0: float = 0.0
-    speed: float = 0.5
-    T: float = 2.0
-
-    def eval(self, t: float) -> tuple[float, float]:
-        """(dz [m], d(dz)/dt [m/s]) at time t [s]."""
-        tau = t - self.t0
-        if tau <= 0.0:
-            return 0.0, 0.0
-        if tau < self.T:
-            return self.speed * tau * tau / (2.0 * self.T), self.speed * tau / self.T
-        return self.speed * (tau - 0.5 * self.T), self.speed
-
-
-@dataclass(frozen=True, slots=True)
 class YawReference:
     """psi_d(t) = bias + amp cos(omega t + phase), radians."""
 
@@ -89,6 +69,10 @@ class YawReference:
     omega: float = 0.0
     phase: float = 0.0
     bias: float = 0.0
+
+    def eval(self, t: float) -> tuple[float, float, float]:
+        """(psi_d, psi_d', psi_d'') at time t [s] (``yaw_eval``)."""
+        return yaw_eval(self, t)
 
 
 def speed_eval(sp: SpeedProfile, rd1: Vec3, rd2: Vec3, t: float) -> tuple[float, float, float]:

@@ -10,9 +10,10 @@ maneuver time t [s]. Its parts:
     speed    v_s(rho, t): fcu.reference.profiles.SpeedProfile, or spline.MissionSpeed
     yaw      psi_d(t): fcu.reference.profiles.YawReference
     scale    optional SpeedScale k(t): v_s -> k v_s, v_s^rho -> k v_s^rho,
-             v_s^t -> k v_s^t + k' v_s (pause, continue and a mission's start ramp)
-    descent  optional Descent dz(t): r_d -> r_d - dz e3 (a landing; the descent rate is not fed
-             forward, so the vehicle trails the reference a little)
+             v_s^t -> k v_s^t + k' v_s (pause, continue, a mission's start ramp, the stop
+             before a mode change)
+
+The flight modes' legs are fcu.reference.legs.LegReference, the same contract.
 
 World frame ENU, metres, seconds, radians.
 """
@@ -23,7 +24,7 @@ from dataclasses import dataclass, replace
 from typing import Protocol
 
 from fcu.contracts import ReferenceSample, Vec3
-from fcu.reference.profiles import Descent, SpeedScale, YawReference, yaw_eval
+from fcu.reference.profiles import SpeedScale
 
 
 class PathLike(Protocol):
@@ -34,31 +35,38 @@ class SpeedLike(Protocol):
     def eval(self, rho: float, rd1: Vec3, rd2: Vec3, t: float) -> tuple[float, float, float]: ...
 
 
+class YawLike(Protocol):
+    """psi_d(t) with its first two time derivatives [rad, rad/s, rad/s^2]."""
+
+    def eval(self, t: float) -> tuple[float, float, float]: ...
+
+
 @dataclass(frozen=True, slots=True)
 class PathReference:
     """A path, its speed assignment and yaw reference, with the navigator's modifiers."""
 
     path: PathLike
     speed: SpeedLike
-    yaw: YawReference
+    yaw: YawLike
     scale: SpeedScale | None = None
-    descent: Descent | None = None
+    label: str = ""
+
+    def geometry(self, rho: float, t: float) -> tuple[Vec3, Vec3, Vec3]:
+        """(r_d, r_d^rho, r_d^rho rho) at rho (the path does not depend on t)."""
+        return self.path.eval(rho)
 
     def eval(self, rho: float, t: float) -> ReferenceSample:
         """The reference at path variable ``rho`` and maneuver time ``t`` [s]."""
         rd, rd1, rd2 = self.path.eval(rho)
-        if self.descent is not None:
-            dz, _ = self.descent.eval(t)
-            rd = (rd[0], rd[1], rd[2] - dz)
         vs, vs_rho, vs_t = self.speed.eval(rho, rd1, rd2, t)
         if self.scale is not None:
             k, kdot = self.scale.eval(t)
             vs, vs_rho, vs_t = k * vs, k * vs_rho, k * vs_t + kdot * vs
-        psi_d, _, _ = yaw_eval(self.yaw, t)
+        psi_d, _, _ = self.yaw.eval(t)
         return ReferenceSample(rd, rd1, rd2, vs, vs_rho, vs_t, psi_d)
 
     def with_scale(self, scale: SpeedScale | None) -> PathReference:
         return replace(self, scale=scale)
 
-    def with_descent(self, descent: Descent | None) -> PathReference:
-        return replace(self, descent=descent)
+    def with_yaw(self, yaw: YawLike) -> PathReference:
+        return replace(self, yaw=yaw)

@@ -346,11 +346,11 @@ class MissionSpeed:
     """
 
     __slots__ = ("_length", "_cruise", "_breaks", "_ends", "_levels", "_deltas", "_blend",
-                 "_ramp", "_ramp_start")
+                 "_ramp", "_ramp_start", "_tail")
 
     def __init__(self, length: float, cruise: float,
                  changes: Sequence[tuple[float, float]] = (), blend: float = 0.5,
-                 end_ramp: float = 1.0) -> None:
+                 end_ramp: float = 1.0, tail: str = "smooth") -> None:
         if not (math.isfinite(length) and length > 0.0):
             raise ValueError(f"path length must be finite and > 0 m, got {length}")
         if not (math.isfinite(cruise) and cruise >= 0.0):
@@ -382,11 +382,14 @@ class MissionSpeed:
         self._blend = float(blend)
         self._ramp = min(float(end_ramp), self._length)
         self._ramp_start = self._length - self._ramp
+        if tail not in ("smooth", "linear"):
+            raise ValueError(f"tail must be 'smooth' or 'linear', got {tail!r}")
+        self._tail = tail
 
     @classmethod
     def at_waypoints(cls, path: SplinePath, cruise: float,
                      changes: Sequence[tuple[int, float]] = (), blend: float = 0.5,
-                     end_ramp: float = 1.0) -> MissionSpeed:
+                     end_ramp: float = 1.0, tail: str = "smooth") -> MissionSpeed:
         """Speed changes (waypoint index, speed [m/s]) taking effect from that waypoint's knot."""
         knots = path.knots
         brk = []
@@ -396,7 +399,7 @@ class MissionSpeed:
                                  f"(path has {len(knots)})")
             brk.append((knots[idx], v))
         brk.sort(key=lambda bv: bv[0])  # stable: same-waypoint changes keep their order
-        return cls(path.length, cruise, brk, blend, end_ramp)
+        return cls(path.length, cruise, brk, blend, end_ramp, tail)
 
     # ---------------------------------------------------------------------------- properties
 
@@ -442,12 +445,21 @@ class MissionSpeed:
         return s, s_r
 
     def end_factor(self, rho: float) -> tuple[float, float]:
-        """e(rho) [-] and de/drho [1/m]: 1 before the end ramp, 0 at and beyond rho_end."""
+        """e(rho) [-] and de/drho [1/m]: 1 before the end ramp, 0 at and beyond rho_end.
+
+        tail "smooth": the C2 smootherstep, e ~ (rho_end - rho)^3 at the end (rho creeps the
+        last centimetres); "linear": e = 1 - 3x^3 + 2x^4 (e' = e'' = 0 at the start of the
+        ramp), e ~ (rho_end - rho) / L at the end, so rho closes in exponentially, with time
+        constant L / s, and arrives."""
         if rho <= self._ramp_start:
             return 1.0, 0.0
         if rho >= self._length:
             return 0.0, 0.0
-        p, p_x = _smootherstep((rho - self._ramp_start) / self._ramp)
+        x = (rho - self._ramp_start) / self._ramp
+        if self._tail == "linear":
+            x2 = x * x
+            return 1.0 - x2 * x * (3.0 - 2.0 * x), -x2 * (9.0 - 8.0 * x) / self._ramp
+        p, p_x = _smootherstep(x)
         return 1.0 - p, -p_x / self._ramp
 
     def along_path_speed(self, rho: float) -> tuple[float, float]:
@@ -479,7 +491,8 @@ class MissionSpeed:
         With n_min = path.min_tangent_norm()[0] and K = path.max_curvature_accel():
         |v_s| <= s_max / n_min and
         |v_s^rho| <= (|s'|_max + s_max |e'|_max) / n_min + s_max K / n_min²,
-        |s'|_max <= 1.5 sum|delta_k| / blend, |e'|_max = 1.875 / L. Infinite if n_min == 0.
+        |s'|_max <= 1.5 sum|delta_k| / blend, |e'|_max = 1.875 / L (1.6875 / L with the linear
+        tail). Infinite if n_min == 0.
         """
         n_min = path.min_tangent_norm()[0]
         k2 = path.max_curvature_accel()
@@ -487,6 +500,6 @@ class MissionSpeed:
         if n_min <= 0.0:
             return math.inf, math.inf
         s_r_max = _SMOOTHSTEP_SLOPE * sum(abs(d) for d in self._deltas) / self._blend
-        e_r_max = _SMOOTHERSTEP_SLOPE / self._ramp
+        e_r_max = (_SMOOTHERSTEP_SLOPE if self._tail == "smooth" else 1.6875) / self._ramp
         return (s_max / n_min,
                 (s_r_max + s_max * e_r_max) / n_min + s_max * k2 / (n_min * n_min))

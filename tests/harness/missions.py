@@ -26,14 +26,15 @@ def change_speed(seq: int, mps: float) -> MissionItem:
     return MissionItem(seq, M.MAV_FRAME_MISSION, SPEED, param1=1.0, param2=mps, param3=-1.0)
 
 
-def mission(points, speeds: dict[int, float] | None = None) -> list[MissionItem]:
+def mission(points, speeds: dict[int, float] | None = None,
+            first_seq: int = 0) -> list[MissionItem]:
     """NAV_WAYPOINTs (LOCAL_ENU) through ``points``; ``speeds[i]``: a DO_CHANGE_SPEED after
-    waypoint i."""
+    waypoint i; seqs from ``first_seq``."""
     items: list[MissionItem] = []
     for i, p in enumerate(points):
-        items.append(MissionItem.waypoint(len(items), *p))
+        items.append(MissionItem.waypoint(first_seq + len(items), *p))
         if speeds and i in speeds:
-            items.append(change_speed(len(items), speeds[i]))
+            items.append(change_speed(first_seq + len(items), speeds[i]))
     return items
 
 

@@ -1,8 +1,9 @@
 """Landing (the gcs-loss action "land", MAV_CMD_NAV_LAND) and the plant's ground plane.
 
-In one process: FirmwareCore.land holds the path point and lowers the reference at LND_SPEED,
-the vehicle follows it down and disarms on touchdown; the ground plane stops what reaches it and
-leaves everything above it alone. Through the real stack (a silent ground station with
+In one process: FirmwareCore.land stops the reference on the path and flies a landing leg
+straight down (MPC_LAND_SPEED near the ground), the vehicle follows it down, the controller stops
+at touchdown and the vehicle disarms COM_DISARM_LAND later; the ground plane stops what reaches
+it and leaves everything above it alone. Through the real stack (a silent ground station with
 --gcs-loss-action land, MAV_CMD_NAV_LAND): tests/e2e/test_landing.py.
 """
 
@@ -16,7 +17,6 @@ from hypothesis import strategies as st
 
 from fcu.modules.core import FirmwareCore
 from fcu.modules.navigator import LAND_TOUCH_M
-from fcu.reference.profiles import Descent
 from sim_bridge.plant import GROUND_Z, ground_contact, rk4_step
 from sim_bridge.scenario import ScenarioError, load_scenario
 
@@ -34,22 +34,14 @@ def test_ground_contact(s):
     assert ground_contact(g) == g  # resting on the ground stays there
 
 
-def test_descent_profile_is_c1():
-    d = Descent(t0=3.0, speed=0.5, T=2.0)
-    assert d.eval(2.0) == (0.0, 0.0) and d.eval(3.0) == (0.0, 0.0)
-    assert d.eval(4.0) == pytest.approx((0.125, 0.25))
-    for t in (5.0 - 1e-9, 5.0, 5.0 + 1e-9):  # no jump in dz or its rate at the blend's end
-        assert d.eval(t) == pytest.approx((0.5, 0.5), abs=1e-8)
-    assert d.eval(9.0) == pytest.approx((2.5, 0.5))
-
-
 def fly_and_land(land_at_s: float, values: dict[str, float] | None = None):
     """The paper scenario flown in process (as gcs simulate), land() at ``land_at_s``."""
     sc = load_scenario("paper")
     texts: list[str] = []
     rows: list[tuple[float, ...]] = []
     params = dict(sc.params, **(values or {}))
-    core = FirmwareCore(params, sc.rate, log_row=rows.append, notify=texts.append)
+    core = FirmwareCore(params, sc.rate, log_row=rows.append,
+                        notify=lambda text, severity=None: texts.append(text))
     core.arm()
     assert core.start() is None
     s, dt_us = sc.initial, int(round(1e6 / sc.rate))
@@ -66,27 +58,33 @@ def fly_and_land(land_at_s: float, values: dict[str, float] | None = None):
     return core, rows, texts, s
 
 
-def test_land_descends_from_the_held_point_and_disarms_on_touchdown():
+def test_land_stops_on_the_path_descends_and_disarms_after_touchdown():
     core, rows, texts, s = fly_and_land(10.0)
     assert not core.armed and not core.running
-    assert len(texts) == 1 and texts[0].startswith("landed at t = ") and "disarmed" in texts[0]
+    assert texts[0] == "landing" and texts[1].startswith("landed at t = ")
+    assert "disarming in 2 s (COM_DISARM_LAND)" in texts[1]
+    assert texts[2] == "disarmed 2 s after landing (COM_DISARM_LAND)" and len(texts) == 3
     assert s[2] <= LAND_TOUCH_M
     at_land = next(r for r in rows if r[0] >= 10.0)
-    # about 1.5 m down at 0.5 m/s (reached over SPD_RAMP_T = 2 s), the vehicle trailing the
-    # reference (its rate is not fed forward): measured 7.2 s
-    assert 3.5 < core.landed_at - 10.0 < 10.0, core.landed_at
+    # from about 1.7 m at MPC_LAND_SPEED 0.7 m/s after a stop on the path: measured 4.4 s
+    assert 2.0 < core.landed_at - 10.0 < 8.0, core.landed_at
     later = [r for r in rows if r[0] >= 10.0]
-    # x and y stay near where the landing began (the path point is held: v_s ramps to zero)
+    # x and y stay near where the landing began (the reference stops, then goes straight down)
     assert max(math.dist(r[1:3], at_land[1:3]) for r in later) < 0.3
-    assert all(r[15] <= at_land[15] + 1e-12 for r in later[1000:])  # v_s ramped down to 0
     assert rows[-1][3] < 0.1 and all(math.isfinite(x) for r in later for x in r)
 
 
-def test_land_needs_a_running_maneuver_and_faster_is_quicker():
+def test_land_disarms_at_once_with_com_disarm_land_0():
+    core, _, texts, _ = fly_and_land(10.0, {"COM_DISARM_LAND": 0.0})
+    assert not core.armed
+    assert texts[-1].startswith("landed at t = ") and texts[-1].endswith(": disarmed")
+
+
+def test_land_needs_a_flight_and_faster_is_quicker():
     core = FirmwareCore()
-    assert core.land() == "land refused: the maneuver is not running"
-    slow, _, _, _ = fly_and_land(10.0, {"LND_SPEED": 0.3})
-    fast, _, _, _ = fly_and_land(10.0, {"LND_SPEED": 1.0})
+    assert core.land() == "land refused: not flying"
+    slow, _, _, _ = fly_and_land(10.0, {"MPC_LAND_SPEED": 0.3})
+    fast, _, _, _ = fly_and_land(10.0, {"MPC_LAND_SPEED": 1.0})
     assert fast.landed_at < slow.landed_at
 
 

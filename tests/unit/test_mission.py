@@ -97,13 +97,25 @@ def test_local_ned_gives_the_enu_spline():
     assert a.path.waypoints == b.path.waypoints and a.knots == b.knots
 
 
-def test_one_waypoint_is_refused():
-    reason = refused(mission(SQUARE[:1]))
-    assert "at least 2 waypoints" in reason and "got 1" in reason
-    reason = refused(mission(SQUARE[:1], {0: 0.5}))  # a speed item is no waypoint
-    assert "at least 2 waypoints" in reason and "got 1" in reason
+def test_one_waypoint_is_a_leg_and_nothing_to_fly_is_refused():
+    plan = build_plan(mission(SQUARE[:1]), values())
+    assert isinstance(plan, MissionPlan) and plan.path is None  # flown as a leg, not a spline
+    assert [s.kind for s in plan.steps] == ["waypoints"] and plan.waypoint_seqs == (0,)
+    reason = refused([MissionItem(0, M.MAV_FRAME_MISSION, M.MAV_CMD_DO_CHANGE_SPEED, param2=1.0)])
+    assert "nothing to fly" in reason  # a speed item is no waypoint
 
 
+def test_takeoff_land_loiter_and_return_items_are_steps():
+    items = [MissionItem(0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_TAKEOFF, z=5.0),
+             *mission(SQUARE[:2], first_seq=1),
+             MissionItem(3, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_LOITER_TIME,
+                         param1=3.0),
+             MissionItem(4, M.MAV_FRAME_MISSION, M.MAV_CMD_NAV_RETURN_TO_LAUNCH)]
+    plan = build_plan(items, values())
+    assert isinstance(plan, MissionPlan), plan
+    assert [s.kind for s in plan.steps] == ["takeoff", "waypoints", "wait", "rtl"]
+    assert plan.steps[0].z == pytest.approx(5.0) and plan.steps[2].seconds == 3.0
+    assert plan.path is None and plan.waypoint_seqs == (1, 2)
 def test_unsupported_frame_is_refused():
     items = mission(SQUARE)
     items[1] = MissionItem(1, M.MAV_FRAME_BODY_FRD, WP, x=20000, y=0, z=0.0)
@@ -111,11 +123,11 @@ def test_unsupported_frame_is_refused():
     assert reason.startswith("item 1:") and "frame" in reason and "not supported" in reason
 
 
-def test_unsupported_command_is_refused():
+def test_unsupported_command_is_refused_by_name():
     items = mission(SQUARE)
-    items[2] = MissionItem(2, M.MAV_FRAME_LOCAL_ENU, M.MAV_CMD_NAV_LAND, x=20000, y=20000)
+    items[2] = MissionItem(2, M.MAV_FRAME_LOCAL_ENU, M.MAV_CMD_DO_SET_SERVO)
     reason = refused(items)
-    assert reason.startswith("item 2:") and "command" in reason and "not supported" in reason
+    assert reason.startswith("item 2:") and "MAV_CMD_DO_SET_SERVO is not supported" in reason
 
 
 def test_consecutive_duplicate_waypoints_are_refused():
@@ -136,13 +148,15 @@ def test_sharp_backtrack_is_refused_for_its_vanishing_tangent():
     assert "near item 2 (waypoint 1," in refused(mission(BACKTRACK, {0: 0.5}))
 
 
-def test_speed_above_mis_speed_max_is_refused():
-    reason = refused(mission(SQUARE, {1: 6.0}))
-    assert reason.startswith("item 2:") and "6 m/s" in reason and "MIS_SPEED_MAX" in reason
-    reason = refused(mission(SQUARE, {1: 2.0}), MIS_SPEED_MAX=1.5)
-    assert reason.startswith("item 2:") and "MIS_SPEED_MAX" in reason
+def test_speed_above_mis_speed_max_is_limited_with_a_note():
+    plan = build_plan(mission(SQUARE, {1: 2.0}), values(MIS_SPEED_MAX=1.5))
+    assert isinstance(plan, MissionPlan), plan
+    assert plan.notes == ("item 2: speed 2 m/s limited to MIS_SPEED_MAX = 1.5 m/s",)
+    assert max(plan.speed.speeds) == 1.5
+    reason = refused(mission(SQUARE, {1: 6.0}))  # limited to 5 m/s: still too fast to turn
+    assert "turns need" in reason and "at 5 m/s" in reason
     reason = refused(mission(SQUARE, {1: 0.0}))  # zero: never arrives
-    assert reason.startswith("item 2:") and "outside (0, 5]" in reason
+    assert reason.startswith("item 2:") and "is not a speed" in reason
 
 
 def test_turn_too_tight_for_the_tilt_limit_is_refused():

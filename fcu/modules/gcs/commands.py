@@ -11,7 +11,14 @@ one without a handler is answered MAV_RESULT_UNSUPPORTED.
     MAV_CMD_COMPONENT_ARM_DISARM          param1 1 arm, 0 disarm (ends a running maneuver)
     MAV_CMD_MISSION_START                 start the maneuver (the mission, or the PTH_ path)
     MAV_CMD_DO_PAUSE_CONTINUE             param1 0 pause (hold on the path), 1 continue
-    MAV_CMD_NAV_LAND                      land: hold the path point, descend, disarm on touchdown
+    MAV_CMD_NAV_LAND                      land: stop, descend, disarm after touchdown
+    MAV_CMD_NAV_TAKEOFF                   param7 altitude AMSL (NaN: MIS_TAKEOFF_ALT above home)
+    MAV_CMD_NAV_RETURN_TO_LAUNCH          return to launch
+    MAV_CMD_DO_REPOSITION                 goto: params 5-7 lat, lon, alt (NaN: where it is),
+                                          param4 yaw [rad, NED as PX4 reads it; NaN: keep],
+                                          param1 ground speed [m/s] (-1: MPC_XY_CRUISE)
+    MAV_CMD_DO_SET_MODE                   param1 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, params 2-3
+                                          PX4 main and sub mode (fcu.mavlink.px4_modes)
     MAV_CMD_DO_SET_HOME                   param1 1: home here; else the position of params 5-7
     MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN     param1 1: reboot (disarmed only)
     MAV_CMD_SET_MESSAGE_INTERVAL          param1 message id, param2 interval [us] (-1 off,
@@ -29,7 +36,8 @@ from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fcu.contracts import Severity
+from fcu.contracts import FlightMode, Severity
+from fcu.mavlink import px4_modes
 from fcu.modules.core import FirmwareCore
 from fcu.modules.gcs.streams import StreamSchedule
 
@@ -151,6 +159,10 @@ class CommandDispatcher:
             M.MAV_CMD_MISSION_START: self._mission_start,
             M.MAV_CMD_DO_PAUSE_CONTINUE: self._pause_continue,
             M.MAV_CMD_NAV_LAND: self._land,
+            M.MAV_CMD_NAV_TAKEOFF: self._takeoff,
+            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: self._rtl,
+            M.MAV_CMD_DO_REPOSITION: self._reposition,
+            M.MAV_CMD_DO_SET_MODE: self._set_mode,
             M.MAV_CMD_DO_SET_HOME: self._set_home,
             M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self._reboot,
             M.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_interval,
@@ -214,6 +226,78 @@ class CommandDispatcher:
         core = self.target.core
         reason = core.land()
         return Outcome.refused(reason) if reason else Outcome.ok(core.landing_text())
+
+    # -- the flight modes ---------------------------------------------------------------
+    def _flying(self, act: Callable[[], str | None], done: str) -> Outcome:
+        """Run a mode command; a flight that begins with it starts the onboard log."""
+        t = self.target
+        if t.lockstep and not t.plant_alive():
+            return Outcome.refused(f"{done} refused: no state from the plant",
+                                   M.MAV_RESULT_TEMPORARILY_REJECTED)
+        was = t.core.running
+        reason = act()
+        if reason:
+            return Outcome.refused(reason)
+        if t.core.running and not was:
+            t.maneuver_started()
+        return Outcome.ok(done)
+
+    def _takeoff(self, cmd: Command, link: Link) -> Outcome:
+        alt = cmd.params[6]
+        z = None if not math.isfinite(alt) else self.target.enu_of(
+            *self._lat_lon_here(), alt)[2]
+        return self._flying(lambda: self.target.core.takeoff(z), "taking off")
+
+    def _rtl(self, cmd: Command, link: Link) -> Outcome:
+        return self._flying(self.target.core.rtl, "returning to launch")
+
+    def _lat_lon_here(self) -> tuple[float, float]:
+        """The origin's latitude and longitude [deg] (altitudes convert about it)."""
+        v = self.target.core.values
+        return v["HOME_LAT_E7"] * 1e-7, v["HOME_LON_E7"] * 1e-7
+
+    def _reposition(self, cmd: Command, link: Link) -> Outcome:
+        core = self.target.core
+        lat, lon, alt = cmd.position()
+        here = core.meas.r if core.meas is not None else (0.0, 0.0, 0.0)
+        if core.running:
+            here = core.navigator.reference.geometry(core.controller.st.rho, core.t)[0]
+        if math.isfinite(lat) and math.isfinite(lon) and not (lat == 0.0 and lon == 0.0):
+            if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+                return Outcome.refused(f"goto refused: lat {lat:g}, lon {lon:g} is not a "
+                                       "position")
+            e, n, _ = self.target.enu_of(lat, lon, 0.0)
+        else:
+            e, n = here[0], here[1]
+        if not math.isfinite(alt):
+            z = here[2]
+        elif cmd.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            z = (core.home[2] if core.home is not None else 0.0) + alt
+        else:
+            z = self.target.enu_of(*self._lat_lon_here(), alt)[2]
+        yaw = cmd.params[3]
+        psi = None if not math.isfinite(yaw) else math.pi / 2.0 - yaw  # NED heading -> ENU
+        speed = cmd.params[0] if math.isfinite(cmd.params[0]) and cmd.params[0] > 0 else None
+        return self._flying(lambda: core.goto((e, n, z), psi, speed),
+                            f"goto {e:.1f} m east, {n:.1f} m north, {z:.1f} m up")
+
+    def _set_mode(self, cmd: Command, link: Link) -> Outcome:
+        base, main, sub = param_int(cmd.params[0]), param_int(cmd.params[1]), \
+            param_int(cmd.params[2])
+        if base < 0 or not base & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return Outcome.refused("set mode refused: only PX4 custom modes are supported "
+                                   "(param1 with MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)",
+                                   M.MAV_RESULT_UNSUPPORTED)
+        mode = px4_modes.mode_of(main, sub)
+        name = px4_modes.name(px4_modes.custom_mode(max(main, 0), max(sub, 0)))
+        if mode is None:
+            return Outcome.refused(f"set mode refused: {name} is not a mode of this firmware "
+                                   "(AUTO.LOITER, AUTO.MISSION, AUTO.TAKEOFF, AUTO.LAND, "
+                                   "AUTO.RTL, OFFBOARD)", M.MAV_RESULT_UNSUPPORTED)
+        core = self.target.core
+        if mode is core.mode and (core.running or mode is FlightMode.HOLD):
+            return Outcome.ok(f"already in {name}")
+        return self._flying(lambda: core.set_mode(mode), f"mode {name}")
 
     def _set_home(self, cmd: Command, link: Link) -> Outcome:
         t = self.target

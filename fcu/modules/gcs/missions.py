@@ -2,11 +2,12 @@
 flight's progress becomes MISSION_CURRENT and MISSION_ITEM_REACHED.
 
 An upload is validated by fcu.modules.navigator.mission.build_plan (the plan or the reason it
-cannot be flown) and refused while a maneuver runs (the flying plan's items and progress stay
-what they are); a committed upload is the navigator's stored mission from the next start. As
-the vehicle flies, the waypoints the navigator has reached are reported on the stored mission
-while it is the flying one (a clear during the flight leaves the plan flying but the store
-empty).
+cannot be flown; a refused or failed upload leaves the stored mission, and what flies, as they
+were). A committed upload is the navigator's stored mission; if a mission is flying, the
+vehicle stops where it is and flies the new one from its first item (FirmwareCore.set_mission),
+otherwise it is flown from the next start. As the vehicle flies, the items the navigator has
+reached are reported on the stored mission while it is the flying one (a clear during the
+flight leaves the plan flying but the store empty).
 """
 
 from __future__ import annotations
@@ -38,9 +39,6 @@ class Missions:
 
     def _validate(self, items: list[MissionItem]) -> Verdict:
         core = self._core()
-        if core.running:
-            return (M.MAV_MISSION_DENIED, "mission upload refused while the maneuver runs: "
-                    "disarm first (the flying path is kept)")
         if not items:
             self._plan = None
             return None
@@ -51,16 +49,18 @@ class Missions:
         return None
 
     def _committed(self, items: list[MissionItem]) -> None:
-        self._core().set_mission(self._plan if items else None)
-        if items and self._plan is not None:
-            p = self._plan.path
-            self.statustext(f"mission: {len(p.knots)} waypoints, {p.length:.1f} m of path; "
-                            "flown from the next start", Severity.INFO)
+        plan = self._plan if items else None
+        flying = self._core().set_mission(plan)
+        if plan is not None:
+            for note in plan.notes:
+                self.statustext(note, Severity.NOTICE)
+            when = "flying it from here" if flying else "flown from the next start"
+            self.statustext(f"mission: {plan.describe()}; {when}", Severity.INFO)
         else:
             self.statustext("mission cleared: the PTH_ path is flown", Severity.INFO)
 
     def report_progress(self) -> None:
-        """Report the waypoints the navigator reached since the last call."""
+        """Report the items the navigator reached since the last call."""
         nav = self._core().navigator
         plan = nav.flying
         if not nav.reached or plan is None:
@@ -69,13 +69,20 @@ class Missions:
         for seq in nav.reached:
             if stored:
                 self.server.reached(seq)
-            self.statustext(f"reached waypoint {plan.waypoint_seqs.index(seq)} (item {seq})",
-                            Severity.INFO)
+            if seq in plan.waypoint_seqs:
+                text = f"reached waypoint {plan.waypoint_seqs.index(seq)} (item {seq})"
+            else:
+                text = f"reached item {seq}"
+            self.statustext(text, Severity.INFO)
         nav.reached.clear()
-        if nav.next_wp < len(plan.waypoint_seqs):
+        current = nav.current_seq
+        if current is not None:
             if stored:
-                self.server.set_current(plan.waypoint_seqs[nav.next_wp], M.MISSION_STATE_ACTIVE)
+                self.server.set_current(current, M.MISSION_STATE_ACTIVE)
         else:
             if stored:
                 self.server.set_state(M.MISSION_STATE_COMPLETE)
-            self.statustext("mission complete: holding at the last waypoint", Severity.INFO)
+            last = plan.steps[-1].kind if plan.steps else "waypoints"
+            self.statustext("mission complete" + (": holding at the last waypoint"
+                                                  if last in ("waypoints", "wait") else ""),
+                            Severity.INFO)
