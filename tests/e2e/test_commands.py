@@ -33,7 +33,8 @@ def test_commands_accepted_and_refused(tmp_path):
         assert "not armed" in c.statustexts[-1]
         assert c.command(M.MAV_CMD_DO_PAUSE_CONTINUE, 0) == denied  # not running
         assert "not running" in c.statustexts[-1]
-        assert c.command(M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_UNSUPPORTED
+        assert c.command(M.MAV_CMD_NAV_TAKEOFF) == denied  # not armed
+        assert c.command(M.MAV_CMD_DO_SET_SERVO) == M.MAV_RESULT_UNSUPPORTED
         assert c.arm() == ok
         assert c.command(M.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1) == denied  # armed
         assert "disarm first" in c.statustexts[-1]

@@ -1,6 +1,7 @@
 """Landing through the real stack (fcu and sim-bridge processes in lockstep): a silent ground
 station with --gcs-loss-action land brings the vehicle down and disarms it; MAV_CMD_NAV_LAND does
-the same on request. FirmwareCore.land and the plant's ground plane in one process:
+the same on request (disarmed COM_DISARM_LAND = 2 s after touchdown). FirmwareCore.land and
+the plant's ground plane in one process:
 tests/unit/test_landing.py.
 """
 
@@ -14,8 +15,10 @@ from tests.harness.stack import onboard_rows, stack
 
 
 def _until_landed(c, timeout: float = 60.0) -> list[str]:
+    """STATUSTEXTs until the touchdown and the disarm COM_DISARM_LAND (2 s) later."""
     end = time.monotonic() + timeout
-    while time.monotonic() < end and not any(t.startswith("landed at") for t in c.statustexts):
+    while time.monotonic() < end and not any(t.startswith("disarmed 2 s after landing")
+                                             for t in c.statustexts):
         c.recv(0.05)
     return list(c.statustexts)
 
@@ -32,7 +35,7 @@ def test_silent_ground_station_with_land_action_lands_the_vehicle(tmp_path):
         c.heartbeats = False  # a silent ground station that still listens
         texts = _until_landed(c)
         c.heartbeats = True
-        assert any(t.startswith("ground station link lost: landing: descending at 0.5 m/s")
+        assert any(t.startswith("ground station link lost: landing: descending at 0.7 m/s")
                    for t in texts), texts
         assert any(t.startswith("landed at t = ") for t in texts), texts
         assert not _armed(c)
@@ -43,7 +46,7 @@ def test_silent_ground_station_with_land_action_lands_the_vehicle(tmp_path):
 def test_nav_land_command_lands_the_vehicle(tmp_path):
     with stack(tmp_path, ("paper",)) as (fw, _), fw.client() as c:
         r = fw.gcs("land")  # gcs land: MAV_CMD_NAV_LAND; nothing is flying
-        assert r.returncode != 0 and "not running" in r.stdout + r.stderr, r
+        assert r.returncode != 0 and "not flying" in r.stdout + r.stderr, r
         assert c.arm() == 0 and c.start() == 0
         time.sleep(0.5)
         r = fw.gcs("land")

@@ -136,15 +136,15 @@ def test_mission_commands_on_a_running_stack(tmp_path):
             assert c.disarm() == M.MAV_RESULT_ACCEPTED
 
 
-def test_upload_during_a_mission_flight_is_refused_and_progress_stays_consistent(tmp_path):
-    """A mission upload while the maneuver runs is DENIED (the flying plan and its progress
-    messages must name the same items); a clear is taken for the next start, and progress
-    messages stop naming items the store no longer has."""
-    line = [MissionItem.waypoint(i, float(i), 5.0, 1.0) for i in range(3)]
+def test_upload_during_a_mission_flight_is_flown_and_progress_stays_consistent(tmp_path):
+    """A mission uploaded while one flies replaces it: the vehicle stops where it is and flies
+    the new one from its first item, its progress messages naming the new items; a clear in
+    flight leaves the plan flying and the store empty, and progress messages stop naming items
+    the store no longer has."""
+    line = [MissionItem.waypoint(i, float(i), 2.0, 1.0) for i in range(3)]
     with flying_stack(tmp_path, bridge_args=("square",)) as fw:
         r = fw.gcs("upload", "square")
         assert r.returncode == 0, r.stdout + r.stderr
-        square = waypoint_seqs(load_scenario("square").mission_items())
         with fw.client() as c:
             assert c.arm() == M.MAV_RESULT_ACCEPTED
             assert c.start() == M.MAV_RESULT_ACCEPTED, c.statustexts
@@ -153,10 +153,21 @@ def test_upload_during_a_mission_flight_is_refused_and_progress_stays_consistent
             while 1 not in reached and time.monotonic() < end:
                 reached += [m.seq for m in c.recv(0.05) if m.get_type() == "MISSION_ITEM_REACHED"]
             assert 1 in reached, c.statustexts
-            with pytest.raises(ClientError, match="DENIED.*while the maneuver runs"):
-                upload_mission(c, line)
-            assert [it.seq for it in download_mission(c)] == list(range(7))  # still the square
-            r = fw.gcs("mission", "clear")  # accepted: flown from the next start on
+            upload_mission(c, line)  # accepted in flight
+            assert [it.seq for it in download_mission(c)] == [0, 1, 2]
+            new: list[int] = []
+            end = time.monotonic() + 60.0
+            while time.monotonic() < end and "mission complete" not in " ".join(c.statustexts):
+                new += [m.seq for m in c.recv(0.05) if m.get_type() == "MISSION_ITEM_REACHED"]
+            assert new == [0, 1, 2], (new, c.statustexts)
+            texts = " | ".join(c.statustexts)
+            assert "mission: 3 waypoints" in texts and "flying it from here" in texts, texts
+            assert "reached waypoint 2 (item 2)" in texts
+            assert c.disarm() == M.MAV_RESULT_ACCEPTED
+            # a clear during a flight: the plan keeps flying, nothing reported on the empty store
+            assert c.arm() == M.MAV_RESULT_ACCEPTED
+            assert c.start() == M.MAV_RESULT_ACCEPTED, c.statustexts
+            r = fw.gcs("mission", "clear")
             assert r.returncode == 0, r.stderr
             # what the firmware sent before it took the clear (it acknowledged the clear, so
             # all of that is in this client's socket buffer by now) does not count
@@ -164,17 +175,12 @@ def test_upload_during_a_mission_flight_is_refused_and_progress_stays_consistent
                 pass
             n_texts = len(c.statustexts)
             after: list[int] = []
-            end = time.monotonic() + 20.0
+            end = time.monotonic() + 30.0
             while time.monotonic() < end and "mission complete" not in " ".join(
                     c.statustexts[n_texts:]):
                 after += [m.seq for m in c.recv(0.05) if m.get_type() == "MISSION_ITEM_REACHED"]
             texts = c.statustexts[n_texts:]
             assert c.disarm() == M.MAV_RESULT_ACCEPTED
-    assert "mission complete" in " ".join(texts), texts  # the square was flown to its end
+    assert "mission complete" in " ".join(texts), texts  # the line was flown to its end
     assert not [t for t in texts if "cannot set current item" in t], texts
     assert after == [], after  # no MISSION_ITEM_REACHED for items of an emptied store
-    for t in texts:
-        if t.startswith("reached waypoint "):
-            i, seq = (int(x) for x in t.removeprefix("reached waypoint ").strip(")").split(
-                " (item "))
-            assert square[i] == seq, texts

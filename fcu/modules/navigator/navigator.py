@@ -301,7 +301,10 @@ class Navigator:
             self._reached_all(self.leg.spec)
 
     def track(self, rho: float) -> None:
-        """Book the waypoints that rho has reached (within MIS_REACH of their knot)."""
+        """Book the waypoints that rho has reached (within MIS_REACH of their knot); nothing
+        while the reference stops for the next leg (rho is still the old path's)."""
+        if self.switch_at is not None:
+            return
         reach = self.values["MIS_REACH"]
         leg = self.leg
         if leg is not None:
