@@ -3,8 +3,9 @@ only builds the parser and maps errors to exit codes (nothing imports it).
 
     gcs simulate | plot | scenarios | params       offline (groundstation.offline)
     gcs sitl                                       the whole stack (groundstation.sitl)
-    gcs upload | param | mission | arm | start | land | stop | disarm | record
+    gcs upload | param | mission | arm | start | stop | disarm | record
                                                    a running vehicle (groundstation.commands)
+    gcs takeoff | goto | hold | land | rtl | mode  its flight modes (groundstation.modes)
     gcs watch                                      a live view (groundstation.watch)
     gcs bench                                      performance figures (groundstation.bench_command)
 
@@ -18,7 +19,7 @@ import argparse
 import signal
 import sys
 
-from groundstation import bench_command, commands, offline, sitl, watch
+from groundstation import bench_command, commands, modes, offline, sitl, watch
 from groundstation.client.vehicle import ClientError
 from groundstation.errors import EXIT_BAD_INPUT, UsageError
 from sim_bridge.scenario import ScenarioError
@@ -38,6 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     offline.add_parsers(sub)
     sitl.add_parser(sub)
     commands.add_parsers(sub)
+    modes.add_parsers(sub)
     watch.add_parser(sub)
     bench_command.add_parser(sub)
     return ap

@@ -7,6 +7,7 @@
     gcs param save FILE                 QGroundControl .params format
     gcs param load FILE
     gcs arm | disarm | start | stop     (stop = disarm)
+    (the flight modes, takeoff ... rtl: groundstation.modes)
     gcs record --out DIR [--duration S] [--rate HZ]
     gcs watch [--duration S]
 
@@ -277,16 +278,6 @@ def cmd_start(args: argparse.Namespace) -> int:
         return _report("start", result, client.last_reason)
 
 
-def cmd_land(args: argparse.Namespace) -> int:
-    """``gcs land``: MAV_CMD_NAV_LAND (hold the path point, descend at LND_SPEED, disarm on
-    touchdown)."""
-    from pymavlink.dialects.v20 import common as M
-
-    with connect(args) as client:
-        result = client.command(M.MAV_CMD_NAV_LAND, timeout=per_try(args))
-        return _report("land", result, client.last_reason)
-
-
 # -- record ---------------------------------------------------------------------------------
 def maneuver_row(msg: Any, width: int) -> tuple[float, ...] | None:
     """The telemetry row a DEBUG_FLOAT_ARRAY "maneuver" carries (float32 values as floats)."""
@@ -402,9 +393,8 @@ def add_parsers(sub: Any) -> None:
 
     for name, func, text in (("arm", cmd_arm, "arm the vehicle"),
                              ("disarm", cmd_disarm, "disarm (ends a running maneuver)"),
-                             ("start", cmd_start, "start the maneuver (MAV_CMD_MISSION_START)"),
-                             ("land", cmd_land, "land: descend at LND_SPEED and disarm on "
-                              "touchdown (MAV_CMD_NAV_LAND)"),
+                             ("start", cmd_start, "start the maneuver or the mission "
+                              "(MAV_CMD_MISSION_START)"),
                              ("stop", cmd_disarm, "stop the maneuver (= disarm)")):
         p = sub.add_parser(name, parents=[common], help=text)
         p.set_defaults(func=func)

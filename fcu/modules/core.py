@@ -57,6 +57,7 @@ GCS_LOSS_ACTIONS = ("continue", "hold", "land")
 #: Parameters the flying maneuver is built from: they cannot change while it runs.
 LOCKED_IN_FLIGHT = ("PTH_", "SPD_", "MIS_", "MAN_RHO0", "MAN_KHAT0")
 #: Guards checked against the flight when they change while it runs (in_flight_problem).
+SET_DOWN_S = 1.0  # [s] on the ground with the reference there: landed (without a landing)
 FLIGHT_GUARDS = frozenset({"LIM_THR_MAX", "LIM_THR_MIN", "LIM_KHAT_MIN", "LIM_KHAT_MAX",
                            "LIM_TILT", "LIM_FZ_MIN", "MAN_G"})
 
@@ -91,6 +92,7 @@ class FirmwareCore:
         self.setpoint: tuple[Vec3 | None, Vec3 | None, float | None] | None = None
         self.setpoint_s = -math.inf
         self.flown_setpoint: tuple | None = None
+        self._down_since: float | None = None  # on the ground in flight since [s firmware]
         self.navigator.path_verdict()  # checked now, at boot, not in the first start's tick
 
     # -- what the other modules read ------------------------------------------------------
@@ -528,10 +530,18 @@ class FirmwareCore:
 
     def _set_down(self, ev: Evaluation, m: Measurement) -> bool:
         """A flight put the vehicle down without a landing (a setpoint or goto at the ground's
-        height): on the ground, at rest vertically, its reference there too, after a takeoff."""
-        ground = self.values["LND_ALT"] + LAND_TOUCH_M
-        return (self.commander.took_off and m.r[2] <= ground and ev.r_d[2] <= ground
-                and abs(m.v[2]) < 0.2)
+        height), as PX4's land detector sees it: after a takeoff, within ON_GROUND_MARGIN_M of
+        the ground with its reference on it, nearly at rest, for SET_DOWN_S."""
+        g = self.values["LND_ALT"]
+        down = (self.commander.took_off and m.r[2] <= g + ON_GROUND_MARGIN_M
+                and ev.r_d[2] <= g + LAND_TOUCH_M and abs(m.v[2]) < 0.2
+                and math.hypot(m.v[0], m.v[1]) < 0.5)
+        if not down:
+            self._down_since = None
+            return False
+        if self._down_since is None:
+            self._down_since = self.now_s
+        return self.now_s - self._down_since >= SET_DOWN_S
 
     def _touchdown(self, t: float, m: Measurement) -> None:
         """A landing reached the ground: motors off, the mission item reached, disarm now or

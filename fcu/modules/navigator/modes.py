@@ -188,7 +188,8 @@ def rtl_legs(start: Vec3, home: Vec3, values: Mapping[str, float], seq: int = -1
     rtl = FlightMode.RTL
     z_ret = max(start[2], home[2] + _v(values, "RTL_RETURN_ALT"))
     z_desc = min(z_ret, home[2] + _v(values, "RTL_DESCEND_ALT"))
-    out = []
+    # a mission's return item counts as reached when the return begins, as in PX4
+    out = [LegSpec("hold", mode=rtl, seqs=(seq,))] if seq >= 0 else []
     if z_ret > start[2] + 1e-3:
         out.append(LegSpec("line", target=(None, None, z_ret), mode=rtl,
                            label=f"return: climbing to {z_ret - home[2]:.1f} m above home"))
@@ -197,7 +198,7 @@ def rtl_legs(start: Vec3, home: Vec3, values: Mapping[str, float], seq: int = -1
     if z_desc < z_ret - 1e-3:
         out.append(LegSpec("line", target=(home[0], home[1], z_desc), mode=rtl,
                            label=f"return: descending to {z_desc - home[2]:.1f} m above home"))
-    out += land_legs(rtl, seq)
+    out += land_legs(rtl)
     return out
 
 
