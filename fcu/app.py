@@ -481,7 +481,7 @@ class Firmware:
         parts = [f"fcu: {self.mode} exit: frames {fc.frames}, steps {cc.steps}, duplicates "
                  f"{fc.duplicates}, resets {fc.resets}, missed {fc.missed}, late {fc.late}, "
                  f"dropped {self.dropped_total()}, non-finite {cc.nonfinite}, failsafes "
-                 f"{core.failsafes}, saturations: {sat}"]
+                 f"{core.failsafes}, saturated steps {cc.saturated}, saturations: {sat}"]
         if not self.lockstep:
             jitter = self.loop.percentiles()
             if jitter:

@@ -46,6 +46,8 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
+from groundstation.launcher import free_ports
+
 PAYLOAD = b"x" * 64
 REALTIME_RATES = (250, 500, 1000)
 RT_PRIORITY = 50  # SCHED_FIFO priority asked for the real-time processes (refused: normal)
@@ -71,21 +73,6 @@ QUICK = Plan(simulate_s=20.0, pingpong_s=1.0, flight_s=20.0, realtime_s=10.0)
 
 def _log(text: str) -> None:
     print(f"bench: {text}", file=sys.stderr, flush=True)
-
-
-def free_ports(n: int) -> list[int]:
-    """``n`` distinct UDP ports on 127.0.0.1 the kernel handed out as free (bound to port 0
-    together, then released for the processes that will bind them)."""
-    socks = []
-    try:
-        for _ in range(n):
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            socks.append(s)
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
 
 
 def _percentile(sorted_xs: list[float], q: float) -> float:

@@ -7,6 +7,8 @@ only builds the parser and maps errors to exit codes (nothing imports it).
                                                    a running vehicle (groundstation.commands)
     gcs watch                                      a live view (groundstation.watch)
     gcs bench                                      performance figures (groundstation.bench_command)
+    gcs campaign                                   Monte Carlo runs and sweeps on Dask
+                                                   (groundstation.campaign.command)
 
 Exit codes (groundstation.errors): 0 success, 2 bad input (the message names what is wrong;
 nothing is written), 1 a run that failed, 130 interrupted.
@@ -18,6 +20,7 @@ import argparse
 import sys
 
 from groundstation import bench_command, commands, offline, sitl, watch
+from groundstation.campaign import command as campaign
 from groundstation.client.vehicle import ClientError
 from groundstation.errors import EXIT_BAD_INPUT, UsageError
 from sim_bridge.scenario import ScenarioError
@@ -39,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands.add_parsers(sub)
     watch.add_parser(sub)
     bench_command.add_parser(sub)
+    campaign.add_parser(sub)
     return ap
 
 

@@ -72,6 +72,23 @@ def busy_port(ports: list[Ports]) -> str | None:
     return None
 
 
+def free_ports(n: int) -> list[int]:
+    """``n`` distinct UDP ports on 127.0.0.1 the kernel handed out as free (bound to port 0
+    together, then released for the processes that will bind them). Another program may take
+    one before they are bound again: a launcher checks them (``busy_port``) and a process that
+    cannot bind one says so in its exit line ("Address already in use")."""
+    socks = []
+    try:
+        for _ in range(n):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            socks.append(s)
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
 def new_uid() -> int:
     """A boot uid for a firmware a launcher starts (``fcu --uid``): never 0."""
     return secrets.randbits(64) or 1

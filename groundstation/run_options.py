@@ -41,9 +41,14 @@ def run_settings(args: argparse.Namespace, sc: Scenario) -> RunSettings:
     rate = args.rate if args.rate is not None else sc.rate
     if rate * duration < 1.0:
         raise UsageError(f"--duration {duration:g} at --rate {rate:g} is less than one step")
-    transient = (args.transient if args.transient is not None
-                 else min(MAX_TRANSIENT_S, duration / 4.0))
+    transient = args.transient if args.transient is not None else default_transient(duration)
     return RunSettings(duration, rate, transient, checked_out_dir(args.out))
+
+
+def default_transient(duration: float) -> float:
+    """Seconds the error summary leaves out when nothing says: min(50 s, a quarter of the
+    flight's ``duration`` [s])."""
+    return min(MAX_TRANSIENT_S, duration / 4.0)
 
 
 def checked_out_dir(text: str) -> Path:

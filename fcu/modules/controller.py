@@ -51,10 +51,12 @@ def config_from_params(values: Mapping[str, float]) -> ControllerConfig:
 
 @dataclass
 class ControllerCounters:
-    """Steps run, non-finite outputs, and steps on which each guard saturated."""
+    """Steps run, non-finite outputs, steps on which any guard saturated, and steps on which
+    each guard saturated."""
 
     steps: int = 0
     nonfinite: int = 0
+    saturated: int = 0
     saturations: dict[str, int] = field(default_factory=lambda: {n: 0 for n in SAT_NAMES.values()})
 
 
@@ -86,6 +88,7 @@ class Controller:
         c = self.c
         c.steps += 1
         if ev.sat:
+            c.saturated += 1
             for bit, name in SAT_NAMES.items():
                 if ev.sat & bit:
                     c.saturations[name] += 1

@@ -11,14 +11,31 @@ it sees float32 fields.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from fcu.modules.core import FirmwareCore
 from fcu.modules.navigator.mission import build_plan
+from groundstation.analysis import failures as F
 from sim_bridge.plant import ground_contact, rk4_step
 from sim_bridge.scenario import Scenario
 
 Row = tuple[float, ...]
+#: what an integration step raises on a non-finite state (math.cos(inf), a division by 0.0)
+ARITHMETIC = (ValueError, ZeroDivisionError, OverflowError)
+
+
+@dataclass
+class Flown:
+    """A flight of ``fly``: its telemetry rows (groundstation.analysis.telemetry.COLUMNS), the OR
+    of every step's saturation flags, the steps on which any guard saturated, and why it was
+    lost (groundstation.analysis.failures; None: it flew the whole duration)."""
+
+    rows: list[Row]
+    sat_all: int
+    sat_steps: int
+    failure: str | None = None
 
 
 def run_closed_loop(sc: Scenario, duration: float, rate: float, substeps: int = 1,
@@ -26,8 +43,17 @@ def run_closed_loop(sc: Scenario, duration: float, rate: float, substeps: int = 
     """Fly the scenario for ``duration`` [s] at ``rate`` [Hz]; return (telemetry rows, the OR
     of every step's saturation flags). Rows follow groundstation.analysis.telemetry.COLUMNS, one per
     step including t = duration."""
-    rows: list[Row] = []
-    sat_all = 0
+    f = _loop(sc, duration, rate, substeps, progress, watch=False)
+    return f.rows, f.sat_all
+
+
+def fly(sc: Scenario, duration: float, rate: float, substeps: int = 1) -> Flown:
+    """``run_closed_loop``'s flight, ended at the first step that loses it (the rules of
+    groundstation.analysis.failures): the rows up to there are the same."""
+    return _loop(sc, duration, rate, substeps, None, watch=True)
+
+
+def _core(sc: Scenario, rate: float, rows: list[Row]) -> FirmwareCore:
     core = FirmwareCore(sc.params, rate, log_row=rows.append)
     if sc.waypoints:
         plan = build_plan(sc.mission_items(), sc.params)
@@ -36,21 +62,42 @@ def run_closed_loop(sc: Scenario, duration: float, rate: float, substeps: int = 
         core.set_mission(plan)
     core.arm()
     core.start()
+    return core
+
+
+def _loop(sc: Scenario, duration: float, rate: float, substeps: int,
+          progress: Callable[[int, int], None] | None, watch: bool) -> Flown:
+    rows: list[Row] = []
+    sat_all = 0
+    core = _core(sc, rate, rows)
     dt_us = int(round(1e6 / rate))
     dt = dt_us / 1e6
     n = int(round(duration * 1e6 / dt_us))
     s = sc.initial
     every = max(1, n // 200)
+    failure = None
     for k in range(n + 1):
         w = core.step(k * dt_us, s.measurement())
         sat_all |= core.ev.sat
         if not core.running:  # the failsafe stopped the maneuver (non-finite output)
+            failure = F.nonfinite_output_text(k * dt_us / 1e6)
+            break
+        if watch and (failure := F.row_failure(k, rows[-1])):
             break
         if k == n:
             break
-        s = ground_contact(rk4_step(s, w.u, w.tau, sc.plant, dt, substeps))
+        if watch:
+            try:
+                s = ground_contact(rk4_step(s, w.u, w.tau, sc.plant, dt, substeps))
+            except ARITHMETIC:
+                s = None
+            if s is None or not all(map(math.isfinite, s)):
+                failure = F.nonfinite_state_text((k + 1) * dt_us / 1e6)
+                break
+        else:
+            s = ground_contact(rk4_step(s, w.u, w.tau, sc.plant, dt, substeps))
         if progress is not None and k % every == 0:
             progress(k, n)
     if progress is not None:
         progress(n, n)
-    return rows, sat_all
+    return Flown(rows, sat_all, core.controller.c.saturated, failure)

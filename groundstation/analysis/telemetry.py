@@ -75,7 +75,9 @@ def attitude_error_sq(cols: dict[str, list[float]]) -> list[float]:
 
 def summary(cols: dict[str, list[float]], true_mass: float | None, transient: float) -> dict:
     """Headline numbers over t >= transient: final m_hat, position and attitude errors,
-    |rho_dot - v_s|. Position error is |r - r_d(rho)|; attitude error |eta - eta_d|."""
+    |rho_dot - v_s|; and over the whole flight the largest tilt of the vehicle [rad] (the angle
+    of its thrust axis from the vertical, acos(cos phi cos theta)) and the largest thrust u [N].
+    Position error is |r - r_d(rho)|; attitude error |eta - eta_d|."""
     t = cols["t"]
     idx = [i for i, ti in enumerate(t) if ti >= transient] or [len(t) - 1]
     r2_all, e2_all = position_error_sq(cols), attitude_error_sq(cols)
@@ -92,10 +94,18 @@ def summary(cols: dict[str, list[float]], true_mass: float | None, transient: fl
         "att_err_rms": math.sqrt(sum(e2) / len(e2)),
         "att_err_max": math.sqrt(max(e2)),
         "speed_err_max": max(sp),
+        "tilt_max": tilt_max(cols),
+        "thrust_max": max(cols["u"]),
     }
     if true_mass is not None:
         out["m_true"] = true_mass
     return out
+
+
+def tilt_max(cols: dict[str, list[float]]) -> float:
+    """The largest angle [rad] between the body z axis and the world's over the rows."""
+    c = min(math.cos(f) * math.cos(th) for f, th in zip(cols["phi"], cols["theta"]))
+    return math.acos(max(-1.0, min(1.0, c)))
 
 
 def _wrap(a: float) -> float:

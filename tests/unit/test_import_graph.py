@@ -27,7 +27,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
                                 "groundstation.commands", "groundstation.watch",
                                 "groundstation.offline", "groundstation.sitl",
                                 "groundstation.bench", "groundstation.scaling",
-                                "groundstation.bench_command")),
+                                "groundstation.bench_command", "groundstation.campaign")),
     ("cli", ("groundstation.cli",)),
 )
 PACKAGE_ORDER = {"fcu": 0, "sim_bridge": 1, "groundstation": 2}
