@@ -38,7 +38,8 @@ def key_columns(cols: list[str]) -> list[str]:
     return [c for c in cols if c not in {"run", "seed", *METRICS, *TAIL}]
 
 
-def _cell(x: Any) -> str:
+def cell(x: Any) -> str:
+    """A value as runs.csv writes it."""
     if isinstance(x, bool):
         return "true" if x else "false"
     if isinstance(x, float):
@@ -51,7 +52,7 @@ def csv_bytes(rows: list[dict[str, Any]], cols: list[str]) -> bytes:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols)
     for r in rows:
-        w.writerow([_cell(r.get(c)) for c in cols])
+        w.writerow([cell(r.get(c)) for c in cols])
     return buf.getvalue().encode()
 
 

@@ -160,4 +160,6 @@ def _worker_cpu() -> int | None:
         name = get_worker().name
     except (ImportError, ValueError):
         return None
+    if isinstance(name, str) and name.isdigit():
+        name = int(name)
     return lockstep_cpu(name) if isinstance(name, int) else None

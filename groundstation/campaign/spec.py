@@ -173,16 +173,17 @@ def _table(source: str, doc: dict, name: str) -> dict:
     return t
 
 
-def _flatten(source: str, where: str, table: dict, is_leaf) -> dict[str, Any]:
+def _flatten(source: str, where: str, table: dict, prefix: str = "") -> dict[str, Any]:
     """``{dotted key: value}`` of a table whose keys are quoted ("vehicle.m") or TOML dotted
-    (vehicle.m, a nested table) alike; ``is_leaf(value)`` tells a value from a nested table."""
+    (vehicle.m, a nested table) alike: a table is a value (a distribution) at a scenario key,
+    or a table naming a distribution, a nesting of keys otherwise."""
     out: dict[str, Any] = {}
     for k, v in table.items():
-        if isinstance(v, dict) and not is_leaf(v):
-            items = _flatten(source, f"{where}.{k}", v, is_leaf)
-            items = {f"{k}.{kk}": vv for kk, vv in items.items()}
+        full = f"{prefix}{k}"
+        if isinstance(v, dict) and K.key_info(full) is None and not set(v) & set(KINDS):
+            items = _flatten(source, where, v, f"{full}.")
         else:
-            items = {k: v}
+            items = {full: v}
         for kk, vv in items.items():
             if kk in out:
                 raise SpecError(source, f"{where}.{kk}", "given twice")
@@ -206,7 +207,7 @@ def _checked_value(source: str, where: str, key: str, value: Any) -> None:
 
 
 def _override(source: str, doc: dict) -> dict[str, Any]:
-    out = _flatten(source, "override", _table(source, doc, "override"), lambda v: False)
+    out = _flatten(source, "override", _table(source, doc, "override"))
     for key, value in out.items():
         _known(source, "override", key)
         _checked_value(source, "override", key, value)
@@ -214,8 +215,7 @@ def _override(source: str, doc: dict) -> dict[str, Any]:
 
 
 def _vary(source: str, doc: dict) -> tuple[Draw, ...]:
-    table = _flatten(source, "vary", _table(source, doc, "vary"),
-                     lambda v: bool(set(v) & set(KINDS)))
+    table = _flatten(source, "vary", _table(source, doc, "vary"))
     return tuple(_draw(source, key, d) for key, d in table.items())
 
 
@@ -239,7 +239,7 @@ def _draw(source: str, key: str, d: Any) -> Draw:
 
 
 def _grid(source: str, doc: dict) -> tuple[tuple[str, tuple], ...]:
-    table = _flatten(source, "grid", _table(source, doc, "grid"), lambda v: False)
+    table = _flatten(source, "grid", _table(source, doc, "grid"))
     out = []
     for key, values in table.items():
         _known(source, "grid", key)
@@ -280,19 +280,26 @@ def _base_doc(source: str, doc: dict, folder: Path) -> tuple[str, dict]:
 
 
 def _with_overrides(source: str, label: str, sdoc: dict, override: dict) -> dict:
-    """The scenario document with the overrides, validated as a file would be."""
+    """The scenario document with the overrides, validated as a file would be (the scenario
+    alone first, so that a problem is blamed on the file or on the overrides rightly)."""
+    _parsed(source, "scenario", label, sdoc, {})
     for key, value in override.items():
         try:
             K.set_key(sdoc, key, value)
         except ValueError as e:
             raise SpecError(source, f"override.{key}", str(e)) from None
+    if override:
+        _parsed(source, "override", label, sdoc, override)
+    return sdoc
+
+
+def _parsed(source: str, where: str, label: str, sdoc: dict, override: dict) -> None:
     try:
         parse_scenario(copy.deepcopy(sdoc), label)
     except ScenarioError as e:
         key = next((k for k in override if _names(e.field, k)), None)
-        where = f"override.{key}" if key else "scenario"
-        raise SpecError(source, where, f"{e.field}: {e.message}") from None
-    return sdoc
+        raise SpecError(source, f"override.{key}" if key else where,
+                        f"{e.field}: {e.message}") from None
 
 
 def _names(scenario_field: str, key: str) -> bool:
