@@ -18,6 +18,9 @@ Figures (medians where a measurement is repeated; JSON keys in brackets):
   [lockstep_vs_pingpong] its ratio to the ping-pong;
 - [sitl_rtf] real-time factor of ``gcs sitl paper`` at the default rate (the flight phase of
   ``groundstation.sitl.fly``, the same flights as lockstep_steps_per_s);
+- [campaign] a campaign's throughput (``groundstation.campaign``, mode simulate): its runs
+  one by one in this process against a local Dask cluster of one worker per CPU, in flights
+  per second and simulated seconds per wall second, the cluster's start-up apart;
 - [realtime_jitter_us] the firmware in ``--mode realtime`` at 250, 500 and 1000 Hz against a
   ``--realtime`` bridge, armed and flying the paper, while a ground station on both of its
   ground-station links (gcs and api port) streams every telemetry message at 50 Hz and keeps
@@ -26,7 +29,8 @@ Figures (medians where a measurement is repeated; JSON keys in brackets):
   connection and parameter upload are in the figures too.
 
 Every process binds ports the kernel reported free; all files live in temporary directories.
---quick shortens every run (simulate and flights 20 s, real time 10 s per rate, ping-pong 1 s).
+--quick shortens every run (simulate and flights 20 s, real time 10 s per rate, ping-pong 1 s,
+campaign 8 runs of 10 s).
 """
 
 from __future__ import annotations
@@ -65,10 +69,13 @@ class Plan:
     pingpong_s: float = 3.0  # wall seconds per ping-pong
     flight_s: float = 200.0  # simulated seconds per lockstep flight
     realtime_s: float = 30.0  # wall seconds of flight per real-time rate
+    campaign_runs: int = 16  # runs of the campaign throughput
+    campaign_s: float = 20.0  # simulated seconds per campaign run
 
 
 FULL = Plan()
-QUICK = Plan(simulate_s=20.0, pingpong_s=1.0, flight_s=20.0, realtime_s=10.0)
+QUICK = Plan(simulate_s=20.0, pingpong_s=1.0, flight_s=20.0, realtime_s=10.0, campaign_runs=8,
+             campaign_s=10.0)
 
 
 def _log(text: str) -> None:
@@ -363,6 +370,73 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+# -- campaigns -------------------------------------------------------------------------------
+def campaign_spec(runs: int, duration: float):
+    """The benchmark's campaign: the paper for ``duration`` s, the true mass drawn in
+    [1.5, 2.5] kg, ``runs`` runs (mode simulate)."""
+    from groundstation.campaign.spec import parse_spec
+
+    doc = {"scenario": "paper", "runs": runs, "seed": 1, "override": {"run.duration": duration},
+           "vary": {"vehicle.m": {"uniform": [1.5, 2.5]}}}
+    return parse_spec(doc, "bench", Path("."))
+
+
+def _warm_worker() -> None:
+    import groundstation.analysis.simulate  # noqa: F401
+    import groundstation.campaign.runner  # noqa: F401
+
+
+def _figures(runs: int, duration: float, wall: float) -> dict:
+    return {"wall_s": wall, "flights_per_s": runs / wall, "sim_s_per_s": runs * duration / wall}
+
+
+def campaign_one_by_one(runs: int, duration: float) -> dict:
+    """``campaign_spec``'s runs one after the other in this process: wall seconds, flights per
+    second, simulated seconds per wall second."""
+    from groundstation.campaign.command import fly_job, tasks
+
+    todo = tasks(campaign_spec(runs, duration), list(range(runs)))
+    t0 = time.perf_counter()
+    rows = [row for t in todo for row in fly_job([t])]
+    wall = time.perf_counter() - t0
+    if not all(r["ok"] for r in rows):
+        raise RuntimeError("a benchmark campaign run was lost")
+    return _figures(runs, duration, wall)
+
+
+def campaign_pool(runs: int, duration: float, workers: int) -> dict:
+    """``campaign_spec``'s runs on a local Dask cluster of ``workers`` processes, one run per
+    job: ``campaign_one_by_one``'s figures, and the start-up (starting the workers and importing
+    the project on each) apart."""
+    from groundstation.campaign import engine
+    from groundstation.campaign.command import crash_row, fly_job, tasks
+
+    todo = tasks(campaign_spec(runs, duration), list(range(runs)))
+    t0 = time.perf_counter()
+    client, cluster = engine.connect(workers, None)
+    rows: list = []
+    try:
+        client.run(_warm_worker)
+        startup = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        engine.execute(client, fly_job, [[t] for t in todo], rows.extend, crash_row)
+        wall = time.perf_counter() - t0
+    finally:
+        engine.close(client, cluster)
+    if len(rows) != runs or not all(r["ok"] for r in rows):
+        raise RuntimeError("a benchmark campaign run was lost")
+    return {**_figures(runs, duration, wall), "workers": workers, "startup_s": startup}
+
+
+def campaign_throughput(runs: int, duration: float, workers: int) -> dict:
+    """A campaign of ``runs`` flights of ``duration`` simulated s, one by one and on a local
+    cluster of ``workers`` processes, and the pool's speed-up."""
+    one = campaign_one_by_one(runs, duration)
+    pool = campaign_pool(runs, duration, workers)
+    return {"runs": runs, "duration_s": duration, "one_by_one": one, "pool": pool,
+            "pool_speedup": one["wall_s"] / pool["wall_s"]}
+
+
 # -- the whole bench -------------------------------------------------------------------------
 def run(plan: Plan) -> tuple[dict, dict]:
     """Every figure; returns (the JSON document, details for the table)."""
@@ -398,6 +472,12 @@ def run(plan: Plan) -> tuple[dict, dict]:
         detail[f"rt{rate}"] = j
         jitter[str(rate)] = {k: j[k] for k in ("p50", "p99", "max", "overruns")}
 
+    from groundstation.campaign.engine import default_workers
+
+    _log(f"campaign: {plan.campaign_runs} runs of {plan.campaign_s:g} s, one by one, then on "
+         f"a local cluster of {default_workers()} workers")
+    campaign = campaign_throughput(plan.campaign_runs, plan.campaign_s, default_workers())
+
     ping = statistics.median(pp)
     lock = statistics.median(steps)
     doc = {
@@ -408,6 +488,7 @@ def run(plan: Plan) -> tuple[dict, dict]:
         "lockstep_vs_pingpong": lock / ping,
         "sitl_rtf": statistics.median(rtf),
         "realtime_jitter_us": jitter,
+        "campaign": campaign,
     }
     return doc, detail
 
@@ -443,6 +524,13 @@ def print_table(doc: dict, detail: dict, wall: float) -> None:
         t.add_row(f"realtime_jitter_us {rate} Hz", f"p50 {j['p50']}",
                   f"p99 {j['p99']}, max {j['max']} us, overruns {j['overruns']}; "
                   f"{d['steps']} steps, ATTITUDE rx {rx} Hz (gcs/api)")
+    c = doc["campaign"]
+    one, pool = c["one_by_one"], c["pool"]
+    t.add_row("campaign flights/s", f"{pool['flights_per_s']:.2f}",
+              f"{c['runs']} x {c['duration_s']:g} s on {pool['workers']} workers "
+              f"({pool['sim_s_per_s']:.0f} sim s/s, start-up {pool['startup_s']:.1f} s); one "
+              f"by one {one['flights_per_s']:.2f} ({one['sim_s_per_s']:.0f} sim s/s): "
+              f"{c['pool_speedup']:.2f}x")
     try:
         load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     except OSError:

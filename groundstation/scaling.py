@@ -14,7 +14,9 @@ compare points of one run, not of different runs):
   firmware's CPU use (fraction of one CPU) while flying;
 - vehicles 1 .. 8: ``gcs sitl paper --vehicles N`` in lockstep at the default rate (vehicle i
   pinned to CPU i mod the CPU count): every vehicle's real-time factor and the stack's
-  aggregate control steps per second.
+  aggregate control steps per second;
+- campaign workers 1, 2, 4: the benchmark campaign of groundstation.bench one by one and on a
+  local Dask cluster of N workers: flights per second, simulated seconds per wall second.
 
 Writes DIR/scaling.md (tables, the command, the machine), DIR/scaling.png (the plot) and
 DIR/scaling.json. docs/scaling.md is the output of ``gcs bench --scaling --out docs``.
@@ -37,6 +39,7 @@ from groundstation import bench
 
 RATES = (100, 250, 500, 1000, 2000)
 VEHICLES = (1, 2, 4, 8)
+WORKERS = (1, 2, 4)
 
 
 @dataclass(frozen=True)
@@ -46,10 +49,13 @@ class ScalingPlan:
     lockstep_steps: int = 40_000  # control steps per lockstep flight, at every rate
     realtime_s: float = 10.0  # wall seconds of flight per real-time rate
     vehicle_s: float = 40.0  # simulated seconds per vehicle in the vehicle sweep
+    campaign_runs: int = 24  # runs of the campaign at every worker count
+    campaign_s: float = 20.0  # simulated seconds per campaign run
 
 
 FULL = ScalingPlan()
-QUICK = ScalingPlan(lockstep_steps=10_000, realtime_s=4.0, vehicle_s=10.0)
+QUICK = ScalingPlan(lockstep_steps=10_000, realtime_s=4.0, vehicle_s=10.0, campaign_runs=8,
+                    campaign_s=10.0)
 
 
 def rate_sweep(plan: ScalingPlan, rates=RATES) -> list[dict]:
@@ -135,8 +141,52 @@ def vehicle_sweep(plan: ScalingPlan, counts=VEHICLES) -> list[dict]:
     return out
 
 
+def worker_sweep(plan: ScalingPlan, counts=WORKERS) -> dict:
+    """The benchmark campaign (groundstation.bench.campaign_spec) one by one, then on a local
+    Dask cluster of each worker count."""
+    n, d = plan.campaign_runs, plan.campaign_s
+    bench._log(f"scaling: campaign of {n} x {d:g} s one by one")
+    one = bench.campaign_one_by_one(n, d)
+    pools = []
+    for w in counts:
+        bench._log(f"scaling: campaign of {n} x {d:g} s on {w} worker(s)")
+        pools.append(bench.campaign_pool(n, d, w))
+    return {"runs": n, "duration_s": d, "one_by_one": one, "pools": pools}
+
+
+def _campaign_md(c: dict) -> list[str]:
+    one = c["one_by_one"]
+    lines = [
+        "## Campaign workers (mode simulate)",
+        "",
+        f"`gcs campaign`'s engine on {c['runs']} runs of the paper for {c['duration_s']:g} s "
+        "each (true mass drawn in [1.5, 2.5] kg, one run per Dask job), one by one in one "
+        "process, then on a local Dask cluster of N worker processes; the cluster's start-up "
+        "(workers started, the project imported on each) apart.",
+        "",
+        "| workers | flights/s | simulated s per wall s | speed-up over one by one | "
+        "start-up [s] |",
+        "|---|---|---|---|---|",
+        f"| one by one | {one['flights_per_s']:.2f} | {one['sim_s_per_s']:.0f} | 1.00x | - |",
+    ]
+    for p in c["pools"]:
+        lines.append(f"| {p['workers']} | {p['flights_per_s']:.2f} | {p['sim_s_per_s']:.0f} | "
+                     f"{one['wall_s'] / p['wall_s']:.2f}x | {p['startup_s']:.1f} |")
+    best = max(c["pools"], key=lambda p: p["flights_per_s"])
+    lines += [
+        "",
+        f"The throughput is best at {best['workers']} worker(s) on {os.cpu_count()} CPUs: a "
+        "flight is pure Python on one core, so workers add throughput up to the CPUs there "
+        "are (less what other programs of the machine take) and no further; more workers "
+        "than CPUs only take turns. Beyond one machine, `--scheduler` adds the CPUs of every "
+        "machine whose `dask worker` joins the cluster.",
+        "",
+    ]
+    return lines
+
+
 def _markdown(rates: list[dict], vehicles: list[dict], plan: ScalingPlan, command: str,
-              wall: float) -> str:
+              wall: float, campaign: dict | None = None) -> str:
     try:
         load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     except OSError:
@@ -205,6 +255,8 @@ def _markdown(rates: list[dict], vehicles: list[dict], plan: ScalingPlan, comman
         "competes with them: each vehicle flies proportionally slower.",
         "",
     ]
+    if campaign is not None:
+        lines += _campaign_md(campaign)
     return "\n".join(lines)
 
 
@@ -256,12 +308,13 @@ def run_scaling(out: Path, quick: bool) -> int:
     t0 = time.perf_counter()
     rates = rate_sweep(plan)
     vehicles = vehicle_sweep(plan)
+    campaign = worker_sweep(plan)
     wall = time.perf_counter() - t0
     command = "gcs bench --scaling" + (" --quick" if quick else "") + f" --out {out}"
-    md = _markdown(rates, vehicles, plan, command, wall)
+    md = _markdown(rates, vehicles, plan, command, wall, campaign)
     _plot(rates, vehicles, out / "scaling.png")
     atomic_write_bytes(out / "scaling.json", (json.dumps(
-        {"rates": rates, "vehicles": vehicles}, indent=2) + "\n").encode())
+        {"rates": rates, "vehicles": vehicles, "campaign": campaign}, indent=2) + "\n").encode())
     atomic_write_bytes(out / "scaling.md", md.encode())
     print(md)
     bench._log(f"wrote {out / 'scaling.md'}, scaling.png, scaling.json")

@@ -8,15 +8,18 @@ from __future__ import annotations
 import json
 import math
 
+import pytest
+
 from groundstation import bench, scaling
 
 
 def test_bench_json_has_exactly_the_issue_keys(tmp_path):
-    tiny = bench.Plan(simulate_s=1.0, repeats=1, pingpong_s=0.3, flight_s=2.0, realtime_s=1.5)
+    tiny = bench.Plan(simulate_s=1.0, repeats=1, pingpong_s=0.3, flight_s=2.0, realtime_s=1.5,
+                      campaign_runs=2, campaign_s=1.0)
     doc, detail = bench.run(tiny)
     assert set(doc) == {"control_step_us", "simulate_rtf", "udp_pingpong_steps_per_s",
                         "lockstep_steps_per_s", "lockstep_vs_pingpong", "sitl_rtf",
-                        "realtime_jitter_us"}
+                        "realtime_jitter_us", "campaign"}
     assert set(doc["control_step_us"]) == {"median", "p99"}
     assert set(doc["realtime_jitter_us"]) == {"250", "500", "1000"}
     for rate, j in doc["realtime_jitter_us"].items():
@@ -34,6 +37,11 @@ def test_bench_json_has_exactly_the_issue_keys(tmp_path):
     assert doc["sitl_rtf"] > 0 and doc["lockstep_steps_per_s"] > 0
     assert abs(doc["lockstep_steps_per_s"] / 500.0 - doc["sitl_rtf"]) < 1e-6 * doc["sitl_rtf"]
     assert 0.0 < detail["rt500"]["cpu"] < 2.0  # the firmware's share of a CPU while flying
+    c = doc["campaign"]
+    assert c["runs"] == 2 and c["pool"]["workers"] >= 1
+    for k in ("one_by_one", "pool"):  # flights/s and simulated s/s of the same wall time
+        assert c[k]["flights_per_s"] * c[k]["wall_s"] == pytest.approx(2)
+        assert c[k]["sim_s_per_s"] == pytest.approx(c[k]["flights_per_s"] * 1.0)
     json.dumps(doc)  # plain numbers only
 
 
@@ -44,7 +52,12 @@ def test_scaling_report_from_measured_points(tmp_path):
     vehicles = scaling.vehicle_sweep(plan, counts=(2,))
     assert rates[0]["lockstep_steps_per_s"] > 0 and rates[0]["realtime"]["steps"] > 0
     assert vehicles[0]["vehicles"] == 2 and len(vehicles[0]["rtf_each"]) == 2
-    md = scaling._markdown(rates, vehicles, plan, "gcs bench --scaling --out X", 1.0)
+    plan = scaling.ScalingPlan(lockstep_steps=500, realtime_s=1.0, vehicle_s=1.0,
+                               campaign_runs=2, campaign_s=1.0)
+    campaign = scaling.worker_sweep(plan, counts=(1,))
+    assert campaign["pools"][0]["workers"] == 1 and campaign["pools"][0]["wall_s"] > 0
+    md = scaling._markdown(rates, vehicles, plan, "gcs bench --scaling --out X", 1.0, campaign)
     assert "| 250 |" in md and "| 2 |" in md and "gcs bench --scaling --out X" in md
+    assert "## Campaign workers" in md and "| one by one |" in md
     scaling._plot(rates, vehicles, tmp_path / "s.png")
     assert (tmp_path / "s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
