@@ -13,16 +13,20 @@ The ground: the plane z = GROUND_Z under the vehicle (``ground_contact``, applie
 integration step by the bridge and by ``gcs simulate``). A landing-gear model without bounce:
 a vehicle that reaches it moving down stops there, level, keeping its heading, and stays until
 its thrust lifts it. Nothing flies that low in the built-in scenarios.
+
+The state's components may be floats or numpy arrays over a batch of vehicles (``xp``: fcu.xp;
+``touches_ground`` and ``landed`` are the ground's rule for either).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from fcu.contracts import VehicleState
 from fcu.params import ParamDef
+from fcu.xp import SCALAR, Namespace
 
 State = VehicleState
 
@@ -69,12 +73,12 @@ def make_state(r: Sequence[float] = (0.0, 0.0, 0.0), v: Sequence[float] = (0.0, 
 
 
 def derivatives(s: Sequence[float], u: float, tau: tuple[float, float, float],
-                P: PlantParams) -> tuple[float, ...]:
+                P: PlantParams, xp: Namespace = SCALAR) -> tuple[float, ...]:
     """Right-hand side of (2.1)."""
     _, _, _, vx, vy, vz, phi, theta, psi, p, q, r = s
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
+    cf, sf = xp.cos(phi), xp.sin(phi)
+    ct, st = xp.cos(theta), xp.sin(theta)
+    cp, sp = xp.cos(psi), xp.sin(psi)
     a = u / P.m
     # m v' = u R e3 - m g e3
     ax = a * (cf * st * cp + sf * sp)
@@ -94,7 +98,7 @@ def derivatives(s: Sequence[float], u: float, tau: tuple[float, float, float],
 
 
 def rk4_step(s: VehicleState, u: float, tau: tuple[float, float, float], P: PlantParams,
-             dt: float, substeps: int = 1) -> VehicleState:
+             dt: float, substeps: int = 1, xp: Namespace = SCALAR) -> VehicleState:
     """Advance the state by dt [s] with (u, tau) held, using ``substeps`` classical RK4 steps.
 
     The textbook stages ``x + (0.5 h) k`` and ``x + (h / 6)(k1 + 2 k2 + 2 k3 + k4)``, with the
@@ -105,10 +109,10 @@ def rk4_step(s: VehicleState, u: float, tau: tuple[float, float, float], P: Plan
     hh = 0.5 * h
     h6 = h / 6.0
     for _ in range(substeps):
-        k1 = derivatives(s, u, tau, P)
-        k2 = derivatives([x + hh * d for x, d in zip(s, k1)], u, tau, P)
-        k3 = derivatives([x + hh * d for x, d in zip(s, k2)], u, tau, P)
-        k4 = derivatives([x + h * d for x, d in zip(s, k3)], u, tau, P)
+        k1 = derivatives(s, u, tau, P, xp)
+        k2 = derivatives([x + hh * d for x, d in zip(s, k1)], u, tau, P, xp)
+        k3 = derivatives([x + hh * d for x, d in zip(s, k2)], u, tau, P, xp)
+        k4 = derivatives([x + h * d for x, d in zip(s, k3)], u, tau, P, xp)
         s = _make([x + h6 * (a + 2.0 * b + 2.0 * c + d)
                    for x, a, b, c, d in zip(s, k1, k2, k3, k4)])
     return s
@@ -117,11 +121,21 @@ def rk4_step(s: VehicleState, u: float, tau: tuple[float, float, float], P: Plan
 _make = VehicleState._make
 
 
+def touches_ground(z: Any, vz: Any, z_ground: float = GROUND_Z,
+                   xp: Namespace = SCALAR) -> Any:
+    """The ground's rule: below the plane z = ``z_ground`` [m], or on it moving down (floats, or
+    arrays over a batch with ``xp`` = ARRAY)."""
+    return xp.logical_not((z > z_ground) | ((z == z_ground) & (vz >= 0.0)))
+
+
+def landed(s: VehicleState, z_ground: float = GROUND_Z) -> VehicleState:
+    """The state put on the ground: at rest and level on the plane, keeping x, y and heading."""
+    return VehicleState(s[0], s[1], float(z_ground), 0.0, 0.0, 0.0, 0.0, 0.0, s[8], 0.0, 0.0,
+                        0.0)
+
+
 def ground_contact(s: VehicleState, z_ground: float = GROUND_Z) -> VehicleState:
-    """The state after meeting the ground plane z = ``z_ground`` [m] (ENU): below it, or on it
-    and moving down, the vehicle is put on it at rest and level, keeping x, y and its heading;
-    otherwise ``s`` itself (the same object: the flight above the ground is untouched)."""
-    z, vz = s[2], s[5]
-    if z > z_ground or (z == z_ground and vz >= 0.0):
-        return s
-    return VehicleState(s[0], s[1], float(z_ground), 0.0, 0.0, 0.0, 0.0, 0.0, s[8], 0.0, 0.0, 0.0)
+    """The state after meeting the ground plane z = ``z_ground`` [m] (ENU): where it touches
+    the ground (``touches_ground``) the ``landed`` state; otherwise ``s`` itself (the same
+    object: the flight above the ground is untouched)."""
+    return landed(s, z_ground) if touches_ground(s[2], s[5], z_ground) else s

@@ -18,6 +18,10 @@ exp per equation, and is exact when the inputs really are constant. The closed l
 order in dt against the continuous reference anyway, because u and tau are held between samples;
 tests/unit/test_convergence.py measures that order.
 
+Floats or arrays: every function takes the array namespace ``xp`` (fcu.xp, default SCALAR:
+Python floats, the firmware's path); with ARRAY the same source steps a batch of vehicles whose
+states, gains and limits are numpy arrays over the batch (groundstation.analysis.batch).
+
 Frames: world ENU, body FLU, SI units, radians.
 """
 
@@ -40,6 +44,7 @@ from fcu.control.outer_loop import (
     path_step,
     w_s_rate,
 )
+from fcu.xp import SCALAR, Namespace
 
 __all__ = ["ControllerConfig", "ControllerState", "Evaluation", "Gains", "Measurement",
            "advance", "evaluate", "initial_state", "state_derivatives", "step"]
@@ -119,56 +124,50 @@ def initial_state(k_hat0: float, rho0: float = 0.0) -> ControllerState:
 
 
 def evaluate(cfg: ControllerConfig, ref: Reference, st: ControllerState, m: Measurement,
-             t: float) -> Evaluation:
+             t: float, xp: Namespace = SCALAR) -> Evaluation:
     """Evaluate every law at time t [s] (the maneuver started at t = 0) for the reference."""
     G = cfg.gains
     lim = cfg.limits
     rd, rd1, rd2, vs, vs_rho, vs_t, psi_d = ref.eval(st.rho, t)
     ot = outer_terms(m.r, m.v, rd, rd1, rd2, vs, vs_rho, vs_t, G.c1, G.c2)
     phi, theta, psi = m.eta
-    u, phi_d, theta_d, sat = attitude_planner(ot.mu_d, psi, st.k_hat, cfg.g, lim)
+    u, phi_d, theta_d, sat = attitude_planner(ot.mu_d, psi, st.k_hat, cfg.g, lim, xp)
     # (3.11) drive: v~' u R(eta) e3 with the measured attitude
-    b3 = thrust_axis(phi, theta, psi)
+    b3 = thrust_axis(phi, theta, psi, xp)
     vw = ot.v_err
     k_drive = u * (vw[0] * b3[0] + vw[1] * b3[1] + vw[2] * b3[2])
     # Assumption 3 guard: H(eta) is evaluated at |theta| <= theta_max
-    th = theta
-    if th > lim.theta_max:
-        th, sat = lim.theta_max, sat | SAT_THETA
-    elif th < -lim.theta_max:
-        th, sat = -lim.theta_max, sat | SAT_THETA
+    th, f_theta = xp.guard(theta, -lim.theta_max, lim.theta_max, SAT_THETA)
     # (3.14)-(3.17): attitude error against the filtered reference, virtual rate alpha_3
     eta_err = attitude_error(m.eta, st.zeta21)
     a2d_dot = filter_output_rate(G.kappa2, st.zeta21, st.zeta22)
-    alpha3 = virtual_rate(phi, th, eta_err, a2d_dot, G.c3)
+    alpha3 = virtual_rate(phi, th, eta_err, a2d_dot, G.c3, xp)
     # (3.20): torque from the filtered rate reference alpha_3d = zeta_31 and its rate
     a3d_dot = filter_output_rate(G.kappa3, st.zeta31, st.zeta32)
-    tau = torque(phi, th, m.omega, eta_err, st.zeta31, a3d_dot, cfg.J, G.c4)
-    if st.k_hat <= lim.k_hat_min or st.k_hat >= lim.k_hat_max:
-        sat |= SAT_KHAT
-    return Evaluation(
-        u=u, tau=tau, r_d=rd, phi_d=phi_d, theta_d=theta_d, psi_d=psi_d, v_s=vs,
-        rho_dot=vs - st.w_s, k_drive=k_drive, grad=ot.grad, alpha2=(phi_d, theta_d, psi_d),
-        alpha3=alpha3, r_err=ot.r_err, eta_err=eta_err, sat=sat,
-    )
+    tau = torque(phi, th, m.omega, eta_err, st.zeta31, a3d_dot, cfg.J, G.c4, xp)
+    sat = sat | f_theta | ((st.k_hat <= lim.k_hat_min) | (st.k_hat >= lim.k_hat_max)) * SAT_KHAT
+    # positional, in the field order (u, tau, r_d, phi_d, theta_d, psi_d, v_s, rho_dot, k_drive,
+    # grad, alpha2, alpha3, r_err, eta_err, sat): a quarter of keyword arguments' cost
+    return Evaluation(u, tau, rd, phi_d, theta_d, psi_d, vs, vs - st.w_s, k_drive, ot.grad,
+                      (phi_d, theta_d, psi_d), alpha3, ot.r_err, eta_err, sat)
 
 
-def advance(cfg: ControllerConfig, st: ControllerState, ev: Evaluation,
-            dt: float) -> ControllerState:
+def advance(cfg: ControllerConfig, st: ControllerState, ev: Evaluation, dt: float,
+            xp: Namespace = SCALAR) -> ControllerState:
     """Advance every controller state by dt [s] with the signals of ``ev`` held (see module doc)."""
     G = cfg.gains
-    k_hat, _ = k_hat_step(G.p, ev.k_drive, st.k_hat, dt, cfg.limits)
-    w_s, rho = path_step(G.lam, G.gamma, G.d1, ev.grad, st.w_s, ev.v_s, st.rho, dt)
-    z21, z22 = filter_step(G.kappa2, st.zeta21, st.zeta22, ev.alpha2, dt)
-    z31, z32 = filter_step(G.kappa3, st.zeta31, st.zeta32, ev.alpha3, dt)
+    k_hat, _ = k_hat_step(G.p, ev.k_drive, st.k_hat, dt, cfg.limits, xp)
+    w_s, rho = path_step(G.lam, G.gamma, G.d1, ev.grad, st.w_s, ev.v_s, st.rho, dt, xp)
+    z21, z22 = filter_step(G.kappa2, st.zeta21, st.zeta22, ev.alpha2, dt, xp)
+    z31, z32 = filter_step(G.kappa3, st.zeta31, st.zeta32, ev.alpha3, dt, xp)
     return ControllerState(k_hat, rho, w_s, z21, z22, z31, z32)
 
 
 def step(cfg: ControllerConfig, ref: Reference, st: ControllerState, m: Measurement, t: float,
-         dt: float) -> tuple[ControllerState, Evaluation]:
+         dt: float, xp: Namespace = SCALAR) -> tuple[ControllerState, Evaluation]:
     """One fixed-rate firmware step: evaluate at t, then advance the states to t + dt."""
-    ev = evaluate(cfg, ref, st, m, t)
-    return advance(cfg, st, ev, dt), ev
+    ev = evaluate(cfg, ref, st, m, t, xp)
+    return advance(cfg, st, ev, dt, xp), ev
 
 
 def state_derivatives(cfg: ControllerConfig, st: ControllerState,

@@ -12,14 +12,14 @@ input alpha = a t is followed with a steady lag of 2/kappa seconds.
 Discretization: exact for an input held constant over the step (zero-order hold). With
 e_i = zeta_i - alpha, e_2(h) = e_2 E and e_1(h) = (e_1 + kappa h e_2) E, E = exp(-kappa h).
 This is stable for every kappa h (forward Euler would need kappa h < 2) and exact for the held
-input, so the filter never limits the firmware's rate choice.
+input, so the filter never limits the firmware's rate choice. Floats or arrays over a batch
+(``xp``: fcu.xp).
 """
 
 from __future__ import annotations
 
-import math
-
 from fcu.contracts import Vec3
+from fcu.xp import SCALAR, Namespace
 
 
 def filter_output_rate(kappa: float, zeta1: Vec3, zeta2: Vec3) -> Vec3:
@@ -36,17 +36,13 @@ def filter_derivatives(kappa: float, zeta1: Vec3, zeta2: Vec3, alpha: Vec3) -> t
     return d1, d2
 
 
-def filter_step(kappa: float, zeta1: Vec3, zeta2: Vec3, alpha: Vec3,
-                h: float) -> tuple[Vec3, Vec3]:
+def filter_step(kappa: float, zeta1: Vec3, zeta2: Vec3, alpha: Vec3, h: float,
+                xp: Namespace = SCALAR) -> tuple[Vec3, Vec3]:
     """Advance (3.15) by h seconds, exactly for alpha held constant over the step."""
-    E = math.exp(-kappa * h)
+    E = xp.exp(-kappa * h)
     kh = kappa * h
-    z1 = []
-    z2 = []
-    for i in range(3):
-        a = alpha[i]
-        e2 = zeta2[i] - a
-        e1 = zeta1[i] - a
-        z1.append(a + (e1 + kh * e2) * E)
-        z2.append(a + e2 * E)
-    return (z1[0], z1[1], z1[2]), (z2[0], z2[1], z2[2])
+    a0, a1, a2 = alpha
+    e20, e21, e22 = zeta2[0] - a0, zeta2[1] - a1, zeta2[2] - a2
+    e10, e11, e12 = zeta1[0] - a0, zeta1[1] - a1, zeta1[2] - a2
+    return ((a0 + (e10 + kh * e20) * E, a1 + (e11 + kh * e21) * E, a2 + (e12 + kh * e22) * E),
+            (a0 + e20 * E, a1 + e21 * E, a2 + e22 * E))

@@ -3,7 +3,9 @@
 World frame ENU, metres, seconds. k = 1/m is the unknown parameter, k_hat its estimate.
 Equations implemented here: (3.5), (3.6), (3.10) with alpha_1^rho per NOTES item 2, the
 attitude planner (3.3) with its guards, the adaptive law (3.11) and the filter-gradient update
-(4.11) with rho_dot = v_s - w_s.
+(4.11) with rho_dot = v_s - w_s. Floats or arrays over a batch (``xp``: fcu.xp): the guards
+clip with xp.minimum/xp.maximum and raise their flags as booleans times the flag's bit, never a
+branch on a value.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 from fcu.contracts import Vec3
+from fcu.xp import SCALAR, Namespace
 
 # Saturation flags (bit mask), reported by the controller so a firmware can count them.
 SAT_FZ = 1  # mu_dz + g raised to fz_min: desired thrust would not point up
@@ -77,43 +80,31 @@ def outer_terms(r: Vec3, v: Vec3, rd: Vec3, rd1: Vec3, rd2: Vec3, vs: float, vs_
     return OuterTerms((ex, ey, ez), (wx, wy, wz), (ax, ay, az), mu, grad)
 
 
-def attitude_planner(mu_d: Vec3, psi: float, k_hat: float, g: float,
-                     lim: Limits) -> tuple[float, float, float, int]:
+def attitude_planner(mu_d: Vec3, psi: float, k_hat: float, g: float, lim: Limits,
+                     xp: Namespace = SCALAR) -> tuple[float, float, float, int]:
     """Invert (3.2) as in (3.3): thrust u [N] and desired roll, pitch [rad] from mu_d.
 
     psi is the measured yaw (Remark 2). Since k_hat u = |mu_d + g e3| (NOTES item 5), the roll
     argument is (mu_dx S_psi - mu_dy C_psi) / |mu_d + g e3|. Guards, in order: mu_dz + g is
-    raised to fz_min; the horizontal part is scaled so the tilt stays within tilt_max; u is
-    clipped to the thrust limits; the arcsin argument is clipped to [-1, 1].
+    raised to fz_min; the horizontal part is scaled so the tilt stays within tilt_max (by
+    hmax / max(h, hmax), exactly 1 within the limit); u is clipped to the thrust limits; the
+    arcsin argument is clipped to [-1, 1].
     Returns (u, phi_d, theta_d, saturation flags).
     """
-    flags = 0
-    fx, fy, fz = mu_d[0], mu_d[1], mu_d[2] + g
-    if fz < lim.fz_min:
-        fz = lim.fz_min
-        flags |= SAT_FZ
-    h = math.sqrt(fx * fx + fy * fy)
-    hmax = fz * math.tan(lim.tilt_max)
-    if h > hmax:
-        s = hmax / h
-        fx *= s
-        fy *= s
-        flags |= SAT_TILT
-    f = math.sqrt(fx * fx + fy * fy + fz * fz)
-    u = f / k_hat  # (3.3)
-    if u > lim.thrust_max:
-        u = lim.thrust_max
-        flags |= SAT_THRUST
-    elif u < lim.thrust_min:
-        u = lim.thrust_min
-        flags |= SAT_THRUST
-    sp, cp = math.sin(psi), math.cos(psi)
-    arg = (fx * sp - fy * cp) / f
-    if arg > 1.0 or arg < -1.0:
-        arg = 1.0 if arg > 0.0 else -1.0
-        flags |= SAT_ASIN
-    phi_d = math.asin(arg)  # (3.3)
-    theta_d = math.atan2(fx * cp + fy * sp, fz)  # (3.3), fz > 0 so atan2 = atan
+    fx, fy = mu_d[0], mu_d[1]
+    fz, f_fz = xp.guard(mu_d[2] + g, lim.fz_min, math.inf, SAT_FZ)
+    h = xp.sqrt(fx * fx + fy * fy)
+    hmax = fz * xp.tan(lim.tilt_max)
+    s = hmax / xp.maximum(h, hmax)
+    fx = fx * s
+    fy = fy * s
+    f = xp.sqrt(fx * fx + fy * fy + fz * fz)
+    u, f_u = xp.guard(f / k_hat, lim.thrust_min, lim.thrust_max, SAT_THRUST)  # (3.3)
+    sp, cp = xp.sin(psi), xp.cos(psi)
+    arg, f_asin = xp.guard((fx * sp - fy * cp) / f, -1.0, 1.0, SAT_ASIN)
+    phi_d = xp.asin(arg)  # (3.3)
+    theta_d = xp.atan2(fx * cp + fy * sp, fz)  # (3.3), fz > 0 so atan2 = atan
+    flags = f_fz | (h > hmax) * SAT_TILT | f_u | f_asin
     return u, phi_d, theta_d, flags
 
 
@@ -122,17 +113,15 @@ def k_hat_rate(p: float, drive: float, k_hat: float) -> float:
     return p * (drive - k_hat)
 
 
-def k_hat_step(p: float, drive: float, k_hat: float, h: float, lim: Limits) -> tuple[float, bool]:
+def k_hat_step(p: float, drive: float, k_hat: float, h: float, lim: Limits,
+               xp: Namespace = SCALAR) -> tuple[float, int]:
     """Advance (3.11) by h, exact for a held drive, then project onto [k_hat_min, k_hat_max].
 
-    Returns (k_hat, projected).
+    Returns (k_hat, projected: 1 or 0).
     """
-    k = drive + (k_hat - drive) * math.exp(-p * h)
-    if k < lim.k_hat_min:
-        return lim.k_hat_min, True
-    if k > lim.k_hat_max:
-        return lim.k_hat_max, True
-    return k, False
+    k, projected = xp.guard(drive + (k_hat - drive) * xp.exp(-p * h), lim.k_hat_min,
+                            lim.k_hat_max, 1)
+    return k, projected
 
 
 def k_hat_rate_projected(p: float, drive: float, k_hat: float, lim: Limits) -> float:
@@ -149,7 +138,7 @@ def w_s_rate(lam: float, gamma: float, d1: float, grad: float, w_s: float) -> fl
 
 
 def path_step(lam: float, gamma: float, d1: float, grad: float, w_s: float, v_s: float,
-              rho: float, h: float) -> tuple[float, float]:
+              rho: float, h: float, xp: Namespace = SCALAR) -> tuple[float, float]:
     """Advance (w_s, rho) by h: (4.11) and rho' = v_s - w_s, exact for held grad and v_s.
 
     (4.11) is linear in w_s: w_s' = -a w_s - lam gamma grad, a = lam (1 + 2 gamma / d1) > 0, so
@@ -158,7 +147,7 @@ def path_step(lam: float, gamma: float, d1: float, grad: float, w_s: float, v_s:
     """
     a = lam * (1.0 + 2.0 * gamma / d1)
     w_inf = -lam * gamma * grad / a
-    E = math.exp(-a * h)
+    E = xp.exp(-a * h)
     dw = w_s - w_inf
     w_new = w_inf + dw * E
     rho_new = rho + h * (v_s - w_inf) - dw * (1.0 - E) / a

@@ -3,7 +3,9 @@
 Each axis of the path is a constant plus a short sum of terms ``a * f(b * rho + c)`` with
 ``f`` in {lin, sin, cos, atan, tanh}. This one family expresses the paper's Section 5 path
 exactly, and also lines, circles, helices and figure-eights; every coefficient is a plain float,
-so a whole path fits in MAVLink parameters. Units: metres in the world frame (ENU).
+so a whole path fits in MAVLink parameters (or, for a batch of vehicles, numpy arrays of them
+over the batch: the evaluation takes its elementary functions from ``xp``, fcu.xp). Units: metres
+in the world frame (ENU).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fcu.contracts import Vec3
+from fcu.xp import ARRAY, SCALAR, Namespace
 
 FUNCTIONS = ("lin", "sin", "cos", "atan", "tanh")
 
@@ -55,45 +58,45 @@ class Path:
     def axes(self) -> tuple[Axis, Axis, Axis]:
         return (self.x, self.y, self.z)
 
-    def eval(self, rho: float) -> tuple[Vec3, Vec3, Vec3]:
+    def eval(self, rho: float, xp: Namespace = SCALAR) -> tuple[Vec3, Vec3, Vec3]:
         """(r_d, r_d^rho, r_d^rho rho) at ``rho`` (see ``path_eval``)."""
-        return path_eval(self, rho)
+        return path_eval(self, rho, xp)
 
 
-def _f012(f: str, s: float) -> tuple[float, float, float]:
+def _f012(f: str, s: float, xp: Namespace = SCALAR) -> tuple[float, float, float]:
     """Return f(s), f'(s), f''(s)."""
     if f == "sin":
-        sn, cs = math.sin(s), math.cos(s)
+        sn, cs = xp.sin(s), xp.cos(s)
         return sn, cs, -sn
     if f == "cos":
-        sn, cs = math.sin(s), math.cos(s)
+        sn, cs = xp.sin(s), xp.cos(s)
         return cs, -sn, -cs
     if f == "atan":
         q = 1.0 / (1.0 + s * s)
-        return math.atan(s), q, -2.0 * s * q * q
+        return xp.atan(s), q, -2.0 * s * q * q
     if f == "tanh":
-        th = math.tanh(s)
+        th = xp.tanh(s)
         d = 1.0 - th * th
         return th, d, -2.0 * th * d
     return s, 1.0, 0.0  # lin
 
 
-def axis_eval(axis: Axis, rho: float) -> tuple[float, float, float]:
+def axis_eval(axis: Axis, rho: float, xp: Namespace = SCALAR) -> tuple[float, float, float]:
     """Return (value, d/drho, d2/drho2) of one axis at ``rho``."""
     v, d1, d2 = axis.const, 0.0, 0.0
     for t in axis.terms:
-        f0, f1, f2 = _f012(t.f, t.b * rho + t.c)
+        f0, f1, f2 = _f012(t.f, t.b * rho + t.c, xp)
         v += t.a * f0
         d1 += t.a * t.b * f1
         d2 += t.a * t.b * t.b * f2
     return v, d1, d2
 
 
-def path_eval(path: Path, rho: float) -> tuple[Vec3, Vec3, Vec3]:
+def path_eval(path: Path, rho: float, xp: Namespace = SCALAR) -> tuple[Vec3, Vec3, Vec3]:
     """Return (r_d, r_d^rho, r_d^rho rho) at ``rho``, each an ENU 3-vector."""
-    x0, x1, x2 = axis_eval(path.x, rho)
-    y0, y1, y2 = axis_eval(path.y, rho)
-    z0, z1, z2 = axis_eval(path.z, rho)
+    x0, x1, x2 = axis_eval(path.x, rho, xp)
+    y0, y1, y2 = axis_eval(path.y, rho, xp)
+    z0, z1, z2 = axis_eval(path.z, rho, xp)
     return (x0, y0, z0), (x1, y1, z1), (x2, y2, z2)
 
 
@@ -107,29 +110,10 @@ def second_derivative_bound(path: Path) -> float:
 
 
 def axis_derivatives_array(axis: Axis, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """d/drho and d2/drho2 of one axis on an array of rho: ``axis_eval``'s formulas in numpy,
-    for the checks that sample a path densely (tests/unit/test_path_profiles.py holds the two
-    together)."""
-    d1 = np.zeros_like(rho)
-    d2 = np.zeros_like(rho)
-    for t in axis.terms:
-        s = t.b * rho + t.c
-        if t.f == "sin":
-            f1, f2 = np.cos(s), -np.sin(s)
-        elif t.f == "cos":
-            f1, f2 = -np.sin(s), -np.cos(s)
-        elif t.f == "atan":
-            q = 1.0 / (1.0 + s * s)
-            f1, f2 = q, -2.0 * s * q * q
-        elif t.f == "tanh":
-            th = np.tanh(s)
-            f1 = 1.0 - th * th
-            f2 = -2.0 * th * f1
-        else:  # lin
-            f1, f2 = np.ones_like(s), np.zeros_like(s)
-        d1 += t.a * t.b * f1
-        d2 += t.a * t.b * t.b * f2
-    return d1, d2
+    """d/drho and d2/drho2 of one axis on an array of rho (``axis_eval`` itself over the array),
+    for the checks that sample a path densely."""
+    _, d1, d2 = axis_eval(axis, rho, ARRAY)
+    return np.broadcast_to(d1, rho.shape), np.broadcast_to(d2, rho.shape)
 
 
 def min_tangent_norm(path: Path, rho_lo: float, rho_hi: float,

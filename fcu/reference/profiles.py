@@ -8,15 +8,15 @@ Speed assignment (the dynamic task of the maneuvering problem, Section 2):
 
 Yaw reference (Assumption 2): psi_d(t) = bias + amp * cos(omega * t + phase)  [rad].
 The paper's Section 5 uses the speed mode with amp = 0.2, omega = 0.05, and the yaw reference
-amp = 0.1, omega = 0.1.
+amp = 0.1, omega = 0.1. Floats, or arrays over a batch of vehicles (``xp``: fcu.xp).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from fcu.contracts import Vec3
+from fcu.xp import SCALAR, Namespace
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,10 +33,11 @@ class SpeedProfile:
         if self.mode not in ("rate", "speed"):
             raise ValueError(f"speed mode must be 'rate' or 'speed', got {self.mode!r}")
 
-    def eval(self, rho: float, rd1: Vec3, rd2: Vec3, t: float) -> tuple[float, float, float]:
+    def eval(self, rho: float, rd1: Vec3, rd2: Vec3, t: float,
+             xp: Namespace = SCALAR) -> tuple[float, float, float]:
         """(v_s, v_s^rho, v_s^t) (see ``speed_eval``; this profile does not depend on rho
         except through r_d^rho)."""
-        return speed_eval(self, rd1, rd2, t)
+        return speed_eval(self, rd1, rd2, t, xp)
 
 
 @dataclass(frozen=True, slots=True)
@@ -91,25 +92,26 @@ class YawReference:
     bias: float = 0.0
 
 
-def speed_eval(sp: SpeedProfile, rd1: Vec3, rd2: Vec3, t: float) -> tuple[float, float, float]:
+def speed_eval(sp: SpeedProfile, rd1: Vec3, rd2: Vec3, t: float,
+               xp: Namespace = SCALAR) -> tuple[float, float, float]:
     """Return (v_s, v_s^rho, v_s^t) at time t [s], given r_d^rho and r_d^rho rho at the same rho.
 
     In speed mode, v_s^rho = -s (r_d^rho . r_d^rho rho) / |r_d^rho|^3. The caller guarantees
     |r_d^rho| > 0 (the scenario and upload checks refuse paths where it vanishes).
     """
     arg = sp.omega * t + sp.phase
-    s = sp.bias + sp.amp * math.sin(arg)
-    s_t = sp.amp * sp.omega * math.cos(arg)
+    s = sp.bias + sp.amp * xp.sin(arg)
+    s_t = sp.amp * sp.omega * xp.cos(arg)
     if sp.mode == "rate":
         return s, 0.0, s_t
     n2 = rd1[0] * rd1[0] + rd1[1] * rd1[1] + rd1[2] * rd1[2]
-    inv_n = 1.0 / math.sqrt(n2)
+    inv_n = 1.0 / xp.sqrt(n2)
     dot12 = rd1[0] * rd2[0] + rd1[1] * rd2[1] + rd1[2] * rd2[2]
     return s * inv_n, -s * dot12 * inv_n * inv_n * inv_n, s_t * inv_n
 
 
-def yaw_eval(yr: YawReference, t: float) -> tuple[float, float, float]:
+def yaw_eval(yr: YawReference, t: float, xp: Namespace = SCALAR) -> tuple[float, float, float]:
     """Return (psi_d, dpsi_d/dt, d2psi_d/dt2) at time t [s], radians."""
     arg = yr.omega * t + yr.phase
-    c, s = math.cos(arg), math.sin(arg)
+    c, s = xp.cos(arg), xp.sin(arg)
     return (yr.bias + yr.amp * c, -yr.amp * yr.omega * s, -yr.amp * yr.omega * yr.omega * c)

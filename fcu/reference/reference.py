@@ -14,6 +14,9 @@ maneuver time t [s]. Its parts:
     descent  optional Descent dz(t): r_d -> r_d - dz e3 (a landing; the descent rate is not fed
              forward, so the vehicle trails the reference a little)
 
+``xp`` (fcu.xp): SCALAR for the firmware; ARRAY when the path's and profiles' coefficients are
+numpy arrays over a batch of vehicles (the parametric path only: a spline flies alone).
+
 World frame ENU, metres, seconds, radians.
 """
 
@@ -24,14 +27,16 @@ from typing import Protocol
 
 from fcu.contracts import ReferenceSample, Vec3
 from fcu.reference.profiles import Descent, SpeedScale, YawReference, yaw_eval
+from fcu.xp import SCALAR, Namespace
 
 
 class PathLike(Protocol):
-    def eval(self, rho: float) -> tuple[Vec3, Vec3, Vec3]: ...
+    def eval(self, rho: float, xp: Namespace = SCALAR) -> tuple[Vec3, Vec3, Vec3]: ...
 
 
 class SpeedLike(Protocol):
-    def eval(self, rho: float, rd1: Vec3, rd2: Vec3, t: float) -> tuple[float, float, float]: ...
+    def eval(self, rho: float, rd1: Vec3, rd2: Vec3, t: float,
+             xp: Namespace = SCALAR) -> tuple[float, float, float]: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,18 +48,20 @@ class PathReference:
     yaw: YawReference
     scale: SpeedScale | None = None
     descent: Descent | None = None
+    xp: Namespace = SCALAR
 
     def eval(self, rho: float, t: float) -> ReferenceSample:
         """The reference at path variable ``rho`` and maneuver time ``t`` [s]."""
-        rd, rd1, rd2 = self.path.eval(rho)
+        xp = self.xp
+        rd, rd1, rd2 = self.path.eval(rho, xp)
         if self.descent is not None:
             dz, _ = self.descent.eval(t)
             rd = (rd[0], rd[1], rd[2] - dz)
-        vs, vs_rho, vs_t = self.speed.eval(rho, rd1, rd2, t)
+        vs, vs_rho, vs_t = self.speed.eval(rho, rd1, rd2, t, xp)
         if self.scale is not None:
             k, kdot = self.scale.eval(t)
             vs, vs_rho, vs_t = k * vs, k * vs_rho, k * vs_t + kdot * vs
-        psi_d, _, _ = yaw_eval(self.yaw, t)
+        psi_d, _, _ = yaw_eval(self.yaw, t, xp)
         return ReferenceSample(rd, rd1, rd2, vs, vs_rho, vs_t, psi_d)
 
     def with_scale(self, scale: SpeedScale | None) -> PathReference:

@@ -34,6 +34,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from fcu.contracts import Vec3
+from fcu.xp import SCALAR, Namespace
 
 #: Relative safety margin subtracted by ``SplinePath.min_tangent_norm`` (times max |r_d^rho|) to
 #: cover floating-point rounding of the otherwise exact per-segment minimum.
@@ -190,12 +191,15 @@ class SplinePath:
 
     # ---------------------------------------------------------------------------- evaluation
 
-    def eval(self, rho: float) -> tuple[Vec3, Vec3, Vec3]:
+    def eval(self, rho: float, xp: Namespace = SCALAR) -> tuple[Vec3, Vec3, Vec3]:
         """Return (r_d [m], r_d^rho [m/m], r_d^rho rho [1/m]) at ``rho`` [m], ENU 3-vectors.
 
         O(log N): bisect on the knots. Linear extension with the end tangents outside
-        [0, rho_end]; waypoint i is returned exactly at rho = knots[i].
+        [0, rho_end]; waypoint i is returned exactly at rho = knots[i]. Floats only (``xp`` is
+        SCALAR: a mission is flown one vehicle at a time).
         """
+        if xp is not SCALAR:
+            raise TypeError("a waypoint spline evaluates floats only (xp = SCALAR)")
         if rho < 0.0:
             w, t = self._w0, self._t0
             return ((w[0] + t[0] * rho, w[1] + t[1] * rho, w[2] + t[2] * rho), t,
@@ -456,13 +460,17 @@ class MissionSpeed:
         e, e_r = self.end_factor(rho)
         return s * e, s_r * e + s * e_r
 
-    def eval(self, rho: float, r1: Vec3, r2: Vec3, t: float) -> tuple[float, float, float]:
-        """Return (v_s [1/s], v_s^rho [1/(s m)], v_s^t [1/s²]) at rho [m] and time t [s].
+    def eval(self, rho: float, r1: Vec3, r2: Vec3, t: float,
+             xp: Namespace = SCALAR) -> tuple[float, float, float]:
+        """Return (v_s [1/s], v_s^rho [1/(s m)], v_s^t [1/s²]) at rho [m] and time t [s]
+        (floats only, as SplinePath.eval).
 
         ``r1``, ``r2`` are r_d^rho and r_d^rho rho at the same rho (from SplinePath.eval).
         v_s^rho = (s e)' / |r1| - s e (r1 . r2) / |r1|³; v_s^t = 0 (no explicit time
         dependence). Returns (0, 0, 0) if |r1| == 0 (upload checks keep |r1| away from 0).
         """
+        if xp is not SCALAR:
+            raise TypeError("a mission's speed assignment evaluates floats only (xp = SCALAR)")
         n2 = r1[0] * r1[0] + r1[1] * r1[1] + r1[2] * r1[2]
         if n2 == 0.0:
             return 0.0, 0.0, 0.0

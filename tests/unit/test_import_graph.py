@@ -16,8 +16,8 @@ PACKAGES = ("fcu", "sim_bridge", "groundstation")
 
 #: lowest first; a module belongs to the first layer with a prefix of its dotted name
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("pure", ("fcu.contracts", "fcu.frames", "fcu.params", "fcu.control", "fcu.reference",
-              "sim_bridge.plant")),
+    ("pure", ("fcu.contracts", "fcu.frames", "fcu.params", "fcu.xp", "fcu.control",
+              "fcu.reference", "sim_bridge.plant")),
     ("infrastructure", ("fcu.mavlink", "fcu.platform")),
     ("firmware modules", ("fcu.modules", "sim_bridge.faults")),
     ("schema, analysis, client", ("sim_bridge.scenario", "groundstation.analysis",
