@@ -386,6 +386,51 @@ def _warm_worker() -> None:
     import groundstation.campaign.runner  # noqa: F401
 
 
+BATCH_SIZES = (1, 10, 100, 1000, 4000)
+
+
+def _batch_scenarios(n: int, duration: float) -> list:
+    from groundstation.campaign.command import tasks
+    from groundstation.campaign.runner import scenario_of
+
+    return [scenario_of(t) for t in tasks(campaign_spec(n, duration), list(range(n)))]
+
+
+def batch_speedup(duration: float, sizes: tuple[int, ...] = BATCH_SIZES,
+                  scalar_runs: int = 3) -> dict:
+    """Vehicle-steps per second of ``campaign_spec``'s scenarios flown as one batch
+    (groundstation.analysis.batch.fly_batch) for ``duration`` s at each batch size, against the
+    scalar path (``run_closed_loop``, gcs simulate's loop: ``scalar_runs`` of them one after the
+    other), all in this process, on one core; and the batch's memory per vehicle (tracemalloc's
+    peak of the flight, numpy's arrays included, over the vehicles). Returns {"scalar": steps/s,
+    "sizes": {N: {"steps_per_s", "speedup", "bytes_per_vehicle"}}}."""
+    import tracemalloc
+
+    from groundstation.analysis.batch import fly_batch
+    from groundstation.analysis.simulate import run_closed_loop
+
+    rate = 500.0
+    steps = int(round(duration * rate))
+    scs = _batch_scenarios(scalar_runs, duration)
+    t0 = time.perf_counter()
+    for sc in scs:
+        run_closed_loop(sc, duration, rate)
+    scalar = scalar_runs * (steps + 1) / (time.perf_counter() - t0)
+    out: dict = {"scalar": scalar, "duration_s": duration, "sizes": {}}
+    for n in sizes:
+        scs = _batch_scenarios(n, duration)
+        t0 = time.perf_counter()
+        fly_batch(scs, duration, rate, [duration / 4] * n)
+        rate_n = n * (steps + 1) / (time.perf_counter() - t0)
+        tracemalloc.start()
+        fly_batch(scs, min(duration, 0.2), rate, [0.0] * n)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        out["sizes"][str(n)] = {"steps_per_s": rate_n, "speedup": rate_n / scalar,
+                                "bytes_per_vehicle": peak / n}
+    return out
+
+
 def _figures(runs: int, duration: float, wall: float) -> dict:
     return {"wall_s": wall, "flights_per_s": runs / wall, "sim_s_per_s": runs * duration / wall}
 

@@ -1,6 +1,6 @@
 """The ground station's offline commands: no vehicle, no network.
 
-    gcs simulate SCENARIO --out DIR [--duration S] [--rate HZ] [--transient S]
+    gcs simulate SCENARIO --out DIR [--duration S] [--rate HZ] [--transient S] [--batch FILE]
     gcs plot LOG [--out DIR] [--mass KG]     Figures 3-6 from a telemetry.csv or a .tlog
     gcs scenarios                            the built-in scenarios
     gcs params [--markdown]                  the parameter table
@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -23,6 +24,8 @@ from sim_bridge.scenario import builtin_names, load_scenario
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """``gcs simulate``: the closed loop in this process, no network."""
+    if args.batch is not None:
+        return cmd_simulate_batch(args)
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -51,6 +54,35 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(f"gcs: error: the flight diverged: non-finite values in {', '.join(bad)}",
               file=sys.stderr)
         return 1
+    return 0
+
+
+def cmd_simulate_batch(args: argparse.Namespace) -> int:
+    """``gcs simulate SCENARIO --batch FILE``: every vehicle of FILE flown together
+    (groundstation.campaign.batch_file); DIR/batch.csv."""
+    from fcu.platform.atomic import atomic_write_bytes
+    from groundstation.campaign import batch_file
+    from groundstation.campaign.results import csv_bytes
+    from groundstation.campaign.runner import run_tasks
+
+    sc = load_scenario(args.scenario)
+    rs = run_settings(args, sc)
+    tasks = batch_file.read_tasks(Path(args.batch), args.scenario, args.duration, args.rate)
+    if args.transient is not None:
+        tasks = [dataclasses.replace(t, transient=args.transient) for t in tasks]
+    out = make_out_dir(rs.out)
+    t0 = time.perf_counter()
+    rows = batch_file.table_rows(run_tasks(tasks))
+    wall = time.perf_counter() - t0
+    atomic_write_bytes(out / "batch.csv", csv_bytes(rows, batch_file.columns(tasks)))
+    lost = [r for r in rows if not r["ok"]]
+    steps = len(rows) * (int(round(rs.duration * rs.rate)) + 1)
+    print(f"flew {len(rows)} vehicles of {sc.name} for {rs.duration:g} s at {rs.rate:g} Hz in "
+          f"{wall:.2f} s wall time ({steps / wall:.0f} vehicle-steps/s): "
+          f"{len(rows) - len(lost)} flew the whole duration, {len(lost)} lost")
+    for r in lost[:10]:
+        print(f"  vehicle {r['vehicle']}: {r['reason']}")
+    print(f"outputs in {out}/: batch.csv")
     return 0
 
 
@@ -124,6 +156,10 @@ def add_parsers(sub: Any) -> None:
     """Register the offline commands on an argparse subparsers object."""
     sp = sub.add_parser("simulate", help="fly a scenario in one process (no network)")
     add_run_options(sp)
+    sp.add_argument("--batch", metavar="FILE", default=None,
+                    help="fly many vehicles at once: a CSV of scenario keys (vehicle.m, "
+                    "initial.r.2, controller.c1 ...), one line per vehicle; writes "
+                    "DIR/batch.csv (one row of metrics per vehicle)")
     sp.set_defaults(func=cmd_simulate)
 
     pl = sub.add_parser("plot", help="redraw Figures 3-6 from a telemetry.csv or a .tlog")

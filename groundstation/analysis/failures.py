@@ -5,13 +5,16 @@ A run is lost at the first control step k where
 - ground contact: the vehicle is on the ground plane (z <= sim_bridge.plant.GROUND_Z) at a
   step after the first: it came down, or it could not lift off (the plant's ground holds it
   there, sim_bridge.plant.ground_contact);
-- divergence: the plant's state is not finite, the controller's output is not finite (the
-  firmware stops the maneuver), an integration step fails on a non-finite value, or the vehicle
-  flipped: |phi| or |theta| reached 90 degrees (past that the thrust points below the horizon
-  and the Euler angles leave Assumption 3).
+- divergence: non-finite values, the controller's output not finite (the firmware's own
+  guard, which stops the maneuver; a non-finite state always makes it so, since every state
+  component enters the law) or a step that cannot be computed for them (Python's math raises on
+  an infinite angle, numpy gives NaN); or the vehicle flipped: |phi| or |theta| reached 90
+  degrees (past that the thrust points below the horizon and the Euler angles leave
+  Assumption 3).
 
-The row of a lost step is kept when its state was finite (ground contact, flipped); a run's
-telemetry ends there, and its metrics are those of the rows flown. The same rules end a run of
+The row of a lost step is kept when it was logged (ground contact, flipped), not when its
+values were not finite; a run's telemetry ends there, and its metrics (saturated steps
+included) are those of the rows flown. The same rules end a run of
 every mode: the one-by-one loop (groundstation.analysis.simulate.fly), the batch
 (groundstation.analysis.batch) and a SITL flight's rows (``row_failure``).
 
@@ -54,12 +57,8 @@ def flipped_text(t: float) -> str:
     return f"{DIVERGENCE}: flipped (|phi| or |theta| >= 90 deg) at t = {t:.6g} s"
 
 
-def nonfinite_state_text(t: float) -> str:
-    return f"{DIVERGENCE}: non-finite plant state at t = {t:.6g} s"
-
-
-def nonfinite_output_text(t: float) -> str:
-    return f"{DIVERGENCE}: non-finite controller output at t = {t:.6g} s"
+def nonfinite_text(t: float) -> str:
+    return f"{DIVERGENCE}: non-finite values at t = {t:.6g} s"
 
 
 def row_failure(k: int, row: Sequence[float]) -> str | None:

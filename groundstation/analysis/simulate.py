@@ -11,7 +11,6 @@ it sees float32 fields.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -22,15 +21,15 @@ from sim_bridge.plant import ground_contact, rk4_step
 from sim_bridge.scenario import Scenario
 
 Row = tuple[float, ...]
-#: what an integration step raises on a non-finite state (math.cos(inf), a division by 0.0)
+#: what a step raises on non-finite values (math.cos(inf), a division by 0.0)
 ARITHMETIC = (ValueError, ZeroDivisionError, OverflowError)
 
 
 @dataclass
 class Flown:
     """A flight of ``fly``: its telemetry rows (groundstation.analysis.telemetry.COLUMNS), the OR
-    of every step's saturation flags, the steps on which any guard saturated, and why it was
-    lost (groundstation.analysis.failures; None: it flew the whole duration)."""
+    of every step's saturation flags, the rows (steps) on which any guard saturated, and why it
+    was lost (groundstation.analysis.failures; None: it flew the whole duration)."""
 
     rows: list[Row]
     sat_all: int
@@ -68,7 +67,7 @@ def _core(sc: Scenario, rate: float, rows: list[Row]) -> FirmwareCore:
 def _loop(sc: Scenario, duration: float, rate: float, substeps: int,
           progress: Callable[[int, int], None] | None, watch: bool) -> Flown:
     rows: list[Row] = []
-    sat_all = 0
+    sat_all = sat_steps = 0
     core = _core(sc, rate, rows)
     dt_us = int(round(1e6 / rate))
     dt = dt_us / 1e6
@@ -76,28 +75,25 @@ def _loop(sc: Scenario, duration: float, rate: float, substeps: int,
     s = sc.initial
     every = max(1, n // 200)
     failure = None
-    for k in range(n + 1):
-        w = core.step(k * dt_us, s.measurement())
-        sat_all |= core.ev.sat
-        if not core.running:  # the failsafe stopped the maneuver (non-finite output)
-            failure = F.nonfinite_output_text(k * dt_us / 1e6)
-            break
-        if watch and (failure := F.row_failure(k, rows[-1])):
-            break
-        if k == n:
-            break
-        if watch:
-            try:
-                s = ground_contact(rk4_step(s, w.u, w.tau, sc.plant, dt, substeps))
-            except ARITHMETIC:
-                s = None
-            if s is None or not all(map(math.isfinite, s)):
-                failure = F.nonfinite_state_text((k + 1) * dt_us / 1e6)
+    try:
+        for k in range(n + 1):
+            w = core.step(k * dt_us, s.measurement())
+            sat_all |= core.ev.sat
+            if not core.running:  # the failsafe stopped the maneuver (non-finite output)
+                failure = F.nonfinite_text(k * dt_us / 1e6)
                 break
-        else:
+            sat_steps += core.ev.sat != 0
+            if watch and (failure := F.row_failure(k, rows[-1])):
+                break
+            if k == n:
+                break
             s = ground_contact(rk4_step(s, w.u, w.tau, sc.plant, dt, substeps))
-        if progress is not None and k % every == 0:
-            progress(k, n)
+            if progress is not None and k % every == 0:
+                progress(k, n)
+    except ARITHMETIC:
+        if not watch:
+            raise
+        failure = F.nonfinite_text(len(rows) * dt_us / 1e6)  # the first step without its row
     if progress is not None:
         progress(n, n)
-    return Flown(rows, sat_all, core.controller.c.saturated, failure)
+    return Flown(rows, sat_all, sat_steps, failure)

@@ -18,9 +18,11 @@ import io
 import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
 from fcu.modules.logger import COLUMNS
 from fcu.platform.atomic import atomic_write_bytes
+from fcu.xp import SCALAR, Namespace
 
 __all__ = ["COLUMNS", "atomic_write_bytes", "attitude_error_sq", "csv_bytes", "position_error_sq",
            "read_csv", "summary", "write_csv"]
@@ -58,19 +60,32 @@ def read_csv(path: Path) -> dict[str, list[float]]:
     return dict(zip(COLUMNS, cols))
 
 
+def pos_err_sq(x: Any, y: Any, z: Any, xd: Any, yd: Any, zd: Any) -> Any:
+    """|r - r_d(rho)|^2 [m^2] of one row (floats, or arrays over a batch of vehicles)."""
+    return (x - xd) ** 2 + (y - yd) ** 2 + (z - zd) ** 2
+
+
+def att_err_sq(phi: Any, theta: Any, psi: Any, phi_d: Any, theta_d: Any, psi_d: Any) -> Any:
+    """|eta - eta_d|^2 [rad^2] of one row, the yaw difference wrapped to [-pi, pi)."""
+    return (phi - phi_d) ** 2 + (theta - theta_d) ** 2 + _wrap(psi - psi_d) ** 2
+
+
+def tilt_cos(phi: Any, theta: Any, xp: Namespace = SCALAR) -> Any:
+    """cos of the tilt (the angle between the body and world z axes): cos phi cos theta."""
+    return xp.cos(phi) * xp.cos(theta)
+
+
 def position_error_sq(cols: dict[str, list[float]]) -> list[float]:
     """|r - r_d(rho)|^2 [m^2] of every row."""
     x, y, z, xd, yd, zd = (cols[c] for c in ("x", "y", "z", "x_d", "y_d", "z_d"))
-    return [(x[i] - xd[i]) ** 2 + (y[i] - yd[i]) ** 2 + (z[i] - zd[i]) ** 2
-            for i in range(len(x))]
+    return [pos_err_sq(x[i], y[i], z[i], xd[i], yd[i], zd[i]) for i in range(len(x))]
 
 
 def attitude_error_sq(cols: dict[str, list[float]]) -> list[float]:
     """|eta - eta_d|^2 [rad^2] of every row, the yaw difference wrapped to [-pi, pi)."""
     f, th, p, fd, thd, pd = (cols[c] for c in ("phi", "theta", "psi", "phi_d", "theta_d",
                                                "psi_d"))
-    return [(f[i] - fd[i]) ** 2 + (th[i] - thd[i]) ** 2 + _wrap(p[i] - pd[i]) ** 2
-            for i in range(len(f))]
+    return [att_err_sq(f[i], th[i], p[i], fd[i], thd[i], pd[i]) for i in range(len(f))]
 
 
 def summary(cols: dict[str, list[float]], true_mass: float | None, transient: float) -> dict:
@@ -104,9 +119,13 @@ def summary(cols: dict[str, list[float]], true_mass: float | None, transient: fl
 
 def tilt_max(cols: dict[str, list[float]]) -> float:
     """The largest angle [rad] between the body z axis and the world's over the rows."""
-    c = min(math.cos(f) * math.cos(th) for f, th in zip(cols["phi"], cols["theta"]))
+    return tilt_of_cos(min(tilt_cos(f, th) for f, th in zip(cols["phi"], cols["theta"])))
+
+
+def tilt_of_cos(c: float) -> float:
+    """The tilt [rad] of its cosine (``tilt_cos``)."""
     return math.acos(max(-1.0, min(1.0, c)))
 
 
-def _wrap(a: float) -> float:
+def _wrap(a: Any) -> Any:
     return (a + math.pi) % (2.0 * math.pi) - math.pi

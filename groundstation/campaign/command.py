@@ -19,7 +19,7 @@ from typing import Any
 
 from fcu.platform.argtypes import int_range
 from groundstation.campaign import store
-from groundstation.campaign.runner import METRICS, RunTask, key_columns, run_task
+from groundstation.campaign.runner import METRICS, RunTask, key_columns, run_tasks
 from groundstation.campaign.spec import CampaignSpec, load_spec
 from groundstation.errors import UsageError
 from groundstation.run_options import checked_out_dir, make_out_dir
@@ -33,13 +33,13 @@ def tasks(spec: CampaignSpec, runs: list[int]) -> list[RunTask]:
     for r in runs:
         p = spec.plan(r)
         out.append(RunTask(p.run, p.seed, p.values, spec.doc, spec.scenario_source, spec.mode,
-                           spec.transient))
+                           spec.transient, spec.batch))
     return out
 
 
 def fly_job(job: list[RunTask]) -> list[dict[str, Any]]:
-    """A worker's job: its runs, one by one."""
-    return [run_task(t) for t in job]
+    """A worker's job: its runs (batched where they can be, runner.run_tasks)."""
+    return run_tasks(job)
 
 
 def crash_row(task: RunTask, reason: str) -> dict[str, Any]:
@@ -51,8 +51,11 @@ def crash_row(task: RunTask, reason: str) -> dict[str, Any]:
 
 
 def jobs_of(spec: CampaignSpec, todo: list[int]) -> list[list[RunTask]]:
-    """The jobs of the runs to fly: one run each."""
-    return [[t] for t in tasks(spec, todo)]
+    """The jobs of the runs to fly: in mode simulate with ``batch``, ``chunk`` runs each (a
+    batch); otherwise one run each."""
+    ts = tasks(spec, todo)
+    size = spec.chunk if spec.mode == "simulate" and spec.batch else 1
+    return [ts[i:i + size] for i in range(0, len(ts), size)]
 
 
 class _Bar:
@@ -115,8 +118,10 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         st = store.RowStore(make_out_dir(out), spec.raw)
         todo = [r for r in todo_all if r not in st.rows]
         where = args.scheduler or f"a local cluster of {workers} worker processes"
+        how = (f"{spec.mode}, batched by up to {spec.chunk}" if spec.mode == "simulate"
+               and spec.batch else f"{spec.mode}, one by one")
         print(f"campaign {spec.source}: {spec.total} runs, {len(st.rows)} stored, {len(todo)} "
-              f"to fly ({spec.mode}) on {where}", flush=True)
+              f"to fly ({how}) on {where}", flush=True)
         if todo:
             try:
                 client, cluster = engine.connect(workers, args.scheduler)

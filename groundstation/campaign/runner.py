@@ -37,7 +37,8 @@ PORT_TRIES = 3  # a port taken between choosing it and binding it: the flight st
 @dataclass(frozen=True)
 class RunTask:
     """What a worker needs for one run: the run's plan and the campaign's scenario document
-    (with the overrides), where it came from, the mode and the transient (None: default)."""
+    (with the overrides), where it came from, the mode, the transient (None: default) and
+    whether simulate runs fly batched (groundstation.analysis.batch)."""
 
     run: int
     seed: int
@@ -46,6 +47,7 @@ class RunTask:
     source: str
     mode: str
     transient: float | None
+    batch: bool = True
 
 
 def scenario_doc(task: RunTask) -> dict:
@@ -78,16 +80,23 @@ def metrics(rows: list, sc: Scenario, transient: float) -> dict[str, float]:
     return {m: s[m] for m in METRICS}
 
 
+def _row(task: RunTask) -> dict[str, Any]:
+    return {"run": task.run, "seed": task.seed, **key_columns(task.values)}
+
+
+def _transient(task: RunTask, sc: Scenario) -> float:
+    return task.transient if task.transient is not None else default_transient(sc.duration)
+
+
 def run_task(task: RunTask) -> dict[str, Any]:
     """Fly one run; its result row (never raises for a run's own failure)."""
     t0 = time.perf_counter()
-    row: dict[str, Any] = {"run": task.run, "seed": task.seed, **key_columns(task.values)}
+    row = _row(task)
     try:
         sc = scenario_of(task)
     except (ScenarioError, ValueError) as e:
         return _finish(row, {m: math.nan for m in METRICS}, 0, f"{F.REFUSAL}: {e}", t0)
-    transient = (task.transient if task.transient is not None
-                 else default_transient(sc.duration))
+    transient = _transient(task, sc)
     try:
         if task.mode == "sitl":
             rows, sat_steps, failure = fly_sitl(sc, scenario_doc(task))
@@ -99,11 +108,45 @@ def run_task(task: RunTask) -> dict[str, Any]:
     return _finish(row, metrics(rows, sc, transient), sat_steps, failure or "", t0)
 
 
-def _finish(row: dict, m: dict, sat_steps: int, reason: str, t0: float) -> dict[str, Any]:
+def _finish(row: dict, m: dict, sat_steps: int, reason: str, t0: float,
+            wall: float | None = None) -> dict[str, Any]:
     row.update(m)
     row.update({"sat_steps": int(sat_steps), "ok": not reason, "reason": reason,
-                "wall_s": time.perf_counter() - t0})
+                "wall_s": time.perf_counter() - t0 if wall is None else wall})
     return row
+
+
+def run_tasks(tasks: list[RunTask]) -> list[dict[str, Any]]:
+    """Fly runs; their rows in the same order. Runs in mode simulate with ``batch`` fly together
+    wherever they can (groundstation.analysis.batch: same rate, duration and path structure, no
+    waypoint mission), the others one by one (``run_task``). A batched run's ``wall_s`` is its
+    share of its batch's wall time."""
+    from groundstation.analysis.batch import batch_key, batchable, fly_batch
+
+    rows: dict[int, dict[str, Any]] = {}
+    groups: dict[tuple, list[tuple[RunTask, Scenario]]] = {}
+    for task in tasks:
+        if task.mode != "simulate" or not task.batch:
+            rows[task.run] = run_task(task)
+            continue
+        try:
+            sc = scenario_of(task)
+        except (ScenarioError, ValueError):
+            rows[task.run] = run_task(task)  # the refusal row
+            continue
+        if not batchable(sc):
+            rows[task.run] = run_task(task)
+            continue
+        groups.setdefault(batch_key(sc, sc.duration, sc.rate), []).append((task, sc))
+    for (_, duration, *_), items in groups.items():
+        t0 = time.perf_counter()
+        scs = [sc for _, sc in items]
+        res = fly_batch(scs, duration, scs[0].rate, [_transient(t, sc) for t, sc in items])
+        wall = (time.perf_counter() - t0) / len(items)
+        for (task, _), r in zip(items, res):
+            rows[task.run] = _finish(_row(task), {m: r[m] for m in METRICS}, r["sat_steps"],
+                                     r["failure"] or "", t0, wall)
+    return [rows[t.run] for t in tasks]
 
 
 def fly_simulate(sc: Scenario) -> tuple[list, int, str | None]:

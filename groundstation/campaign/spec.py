@@ -8,6 +8,8 @@ and writes nothing).
     mode = "simulate"      # or "sitl": fcu and sim-bridge processes in lockstep
     transient = 50.0       # metrics over t >= transient [s] (default: as gcs simulate,
                            # min(50 s, a quarter of the duration))
+    batch = true           # mode simulate: fly runs together as arrays (default true)
+    chunk = 1000           # runs per batch (a job of a worker)
     [override]             # fixed changes, by the scenario file's dotted keys
     "run.duration" = 100.0
     [vary]                 # per-run draws (groundstation.campaign.draws)
@@ -32,12 +34,14 @@ from typing import Any
 
 import numpy as np
 
+from groundstation.analysis.batch import CHUNK
 from groundstation.campaign import keys as K
 from groundstation.campaign.draws import KINDS, Draw, args_problem, run_seed, support
 from groundstation.errors import UsageError
 from sim_bridge.scenario import ScenarioError, parse_scenario, resolve
 
-TOP_KEYS = ("scenario", "runs", "seed", "mode", "transient", "override", "vary", "grid")
+TOP_KEYS = ("scenario", "runs", "seed", "mode", "transient", "batch", "chunk", "override",
+            "vary", "grid")
 MODES = ("simulate", "sitl")
 MAX_RUNS = 10_000_000
 
@@ -76,6 +80,8 @@ class CampaignSpec:
     vary: tuple[Draw, ...]
     grid: tuple[tuple[str, tuple], ...]
     raw: dict = field(repr=False)
+    batch: bool = True
+    chunk: int = CHUNK
 
     @property
     def grid_points(self) -> int:
@@ -136,14 +142,20 @@ def parse_spec(doc: dict, source: str, folder: Path) -> CampaignSpec:
     if mode not in MODES:
         raise SpecError(source, "mode", f"must be one of {', '.join(MODES)}, got {mode!r}")
     transient = _transient(source, doc)
+    batch = doc.get("batch", True)
+    if not isinstance(batch, bool):
+        raise SpecError(source, "batch", f"must be true or false, got {batch!r}")
+    chunk = _integer(source, doc, "chunk", CHUNK, 1)
     override = _override(source, doc)
     vary = _vary(source, doc)
     grid = _grid(source, doc)
     _no_overlap(source, override, [d.key for d in vary], [k for k, _ in grid])
     label, base = _base_doc(source, doc, folder)
     scenario_doc = _with_overrides(source, label, copy.deepcopy(base), override)
+    raw = {"spec": {k: v for k, v in doc.items() if k not in ("batch", "chunk")},
+           "scenario": base}  # how runs are flown is not which campaign it is
     spec = CampaignSpec(source, label, scenario_doc, runs, seed, mode, transient, vary, grid,
-                        raw={"spec": doc, "scenario": base})
+                        raw, batch, chunk)
     if spec.total > MAX_RUNS:
         raise SpecError(source, "runs", f"{spec.total} runs in all, more than {MAX_RUNS}")
     _settable(spec)

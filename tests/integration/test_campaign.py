@@ -30,6 +30,7 @@ SMALL = """
 scenario = "paper"
 runs = 3
 seed = 11
+batch = false
 [override]
 "run.duration" = 3.0
 [vary]
@@ -39,11 +40,13 @@ seed = 11
 "controller.c1" = [0.2, 0.3]
 """
 
-# long enough runs (about a third of a second each) that a worker dies with runs in flight
+# long enough runs (about a third of a second each, batched by two) that a worker dies with
+# runs in flight
 LONGER = """
 scenario = "paper"
 runs = 10
 seed = 5
+chunk = 2
 [override]
 "run.duration" = 20.0
 [vary]
@@ -80,7 +83,8 @@ def test_local_campaign_writes_every_output_and_a_row_is_gcs_simulate(tmp_path):
     md = (out / "summary.md").read_text()
     assert "`vehicle.m`" in md and "![success.png](success.png)" in md
 
-    # one run alone: its scenario as a file, flown by gcs simulate, gives the row's numbers
+    # one run alone (batch = false): its scenario as a file, flown by gcs simulate, gives the
+    # row's numbers
     ok = next(r for r in rows if r["ok"] == "true")
     task = tasks(load_spec(str(spec)), [int(ok["run"])])[0]
     alone = tmp_path / "alone.toml"

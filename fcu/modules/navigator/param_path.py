@@ -15,6 +15,7 @@ LIM_FZ_MIN over one period of the speed profile (fcu.reference.flyability).
 from __future__ import annotations
 
 from collections.abc import Mapping
+from functools import lru_cache
 
 from fcu import params as ptable
 from fcu.reference.flyability import flyability_problem
@@ -67,10 +68,24 @@ def param_reference(values: Values) -> PathReference:
                          yaw_from_params(values))
 
 
+#: the parameters each check depends on: a check is computed once per set of their values
+#: (a campaign's runs mostly share their path; the sampling costs milliseconds)
+_PATH = tuple(p.name for p in ptable.PARAMS if p.name.startswith("PTH_"))
+_PROBLEM_INPUTS = (*_PATH, "SPD_MODE", "MAN_RHO0")
+_FLY_INPUTS = (*_PATH, "SPD_MODE", "SPD_AMP", "SPD_OMEGA", "SPD_PHASE", "SPD_BIAS", "MAN_RHO0",
+               "MAN_G", "MAN_KHAT0", "LIM_TILT", "LIM_THR_MAX", "LIM_FZ_MIN")
+
+
 def path_problem(values: Values) -> str | None:
     """Assumption 1 check: a reason if |r_d^rho| can fall below PTH_MIN_DRHO where v_s divides
     by it (speed mode), over rho in [rho0 - PTH_CHK_SPAN, rho0 + PTH_CHK_SPAN]; else None."""
     v = _full(values)
+    return _path_problem(tuple(v[k] for k in _PROBLEM_INPUTS))
+
+
+@lru_cache(maxsize=256)
+def _path_problem(key: tuple[float, ...]) -> str | None:
+    v = dict(zip(_PROBLEM_INPUTS, key))
     if ptable.SPEED_MODE_NAMES[int(v["SPD_MODE"])] != "speed":
         return None
     rho0, span = v["MAN_RHO0"], v["PTH_CHK_SPAN"]
@@ -88,6 +103,12 @@ def path_flyability(values: Values) -> str | None:
     (mass 1/MAN_KHAT0) or mu_dz + g below LIM_FZ_MIN; else None. Call after ``path_problem``
     (Assumption 1) has passed."""
     v = _full(values)
+    return _path_flyability(tuple(v[k] for k in _FLY_INPUTS))
+
+
+@lru_cache(maxsize=256)
+def _path_flyability(key: tuple[float, ...]) -> str | None:
+    v = dict(zip(_FLY_INPUTS, key))
     rho0, span = v["MAN_RHO0"], v["PTH_CHK_SPAN"]
     return flyability_problem(path_from_params(v), speed_from_params(v), rho0 - span,
                               rho0 + span, v["MAN_G"], 1.0 / v["MAN_KHAT0"], v["LIM_TILT"],
