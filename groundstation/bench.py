@@ -21,6 +21,9 @@ Figures (medians where a measurement is repeated; JSON keys in brackets):
 - [campaign] a campaign's throughput (``groundstation.campaign``, mode simulate): its runs
   one by one in this process against a local Dask cluster of one worker per CPU, in flights
   per second and simulated seconds per wall second, the cluster's start-up apart;
+- [batch_speedup] vehicle-steps per second of batches of N vehicles
+  (groundstation.analysis.batch) against gcs simulate's scalar loop, on one core, and the
+  batch's memory per vehicle;
 - [realtime_jitter_us] the firmware in ``--mode realtime`` at 250, 500 and 1000 Hz against a
   ``--realtime`` bridge, armed and flying the paper, while a ground station on both of its
   ground-station links (gcs and api port) streams every telemetry message at 50 Hz and keeps
@@ -71,11 +74,13 @@ class Plan:
     realtime_s: float = 30.0  # wall seconds of flight per real-time rate
     campaign_runs: int = 16  # runs of the campaign throughput
     campaign_s: float = 20.0  # simulated seconds per campaign run
+    batch_s: float = 20.0  # simulated seconds of every batch_speedup flight
+    batch_sizes: tuple[int, ...] = (1, 10, 100, 1000, 4000)
 
 
 FULL = Plan()
 QUICK = Plan(simulate_s=20.0, pingpong_s=1.0, flight_s=20.0, realtime_s=10.0, campaign_runs=8,
-             campaign_s=10.0)
+             campaign_s=10.0, batch_s=4.0)
 
 
 def _log(text: str) -> None:
@@ -386,9 +391,6 @@ def _warm_worker() -> None:
     import groundstation.campaign.runner  # noqa: F401
 
 
-BATCH_SIZES = (1, 10, 100, 1000, 4000)
-
-
 def _batch_scenarios(n: int, duration: float) -> list:
     from groundstation.campaign.command import tasks
     from groundstation.campaign.runner import scenario_of
@@ -396,8 +398,7 @@ def _batch_scenarios(n: int, duration: float) -> list:
     return [scenario_of(t) for t in tasks(campaign_spec(n, duration), list(range(n)))]
 
 
-def batch_speedup(duration: float, sizes: tuple[int, ...] = BATCH_SIZES,
-                  scalar_runs: int = 3) -> dict:
+def batch_speedup(duration: float, sizes: tuple[int, ...], scalar_runs: int = 3) -> dict:
     """Vehicle-steps per second of ``campaign_spec``'s scenarios flown as one batch
     (groundstation.analysis.batch.fly_batch) for ``duration`` s at each batch size, against the
     scalar path (``run_closed_loop``, gcs simulate's loop: ``scalar_runs`` of them one after the
@@ -473,13 +474,30 @@ def campaign_pool(runs: int, duration: float, workers: int) -> dict:
     return {**_figures(runs, duration, wall), "workers": workers, "startup_s": startup}
 
 
+def campaign_batched(runs: int, duration: float) -> dict:
+    """``campaign_spec``'s runs as the campaign flies them by default: one batch, in this
+    process (one core); ``campaign_one_by_one``'s figures."""
+    from groundstation.campaign.command import fly_job, tasks
+
+    todo = tasks(campaign_spec(runs, duration), list(range(runs)))
+    t0 = time.perf_counter()
+    rows = fly_job(todo)
+    wall = time.perf_counter() - t0
+    if not all(r["ok"] for r in rows):
+        raise RuntimeError("a benchmark campaign run was lost")
+    return _figures(runs, duration, wall)
+
+
 def campaign_throughput(runs: int, duration: float, workers: int) -> dict:
-    """A campaign of ``runs`` flights of ``duration`` simulated s, one by one and on a local
-    cluster of ``workers`` processes, and the pool's speed-up."""
+    """A campaign of ``runs`` flights of ``duration`` simulated s, one by one, on a local
+    cluster of ``workers`` processes (one run per job) and batched on one core; the speed-ups
+    of the last two over the first."""
     one = campaign_one_by_one(runs, duration)
     pool = campaign_pool(runs, duration, workers)
+    batched = campaign_batched(runs, duration)
     return {"runs": runs, "duration_s": duration, "one_by_one": one, "pool": pool,
-            "pool_speedup": one["wall_s"] / pool["wall_s"]}
+            "batched": batched, "pool_speedup": one["wall_s"] / pool["wall_s"],
+            "batched_speedup": one["wall_s"] / batched["wall_s"]}
 
 
 # -- the whole bench -------------------------------------------------------------------------
@@ -522,6 +540,8 @@ def run(plan: Plan) -> tuple[dict, dict]:
     _log(f"campaign: {plan.campaign_runs} runs of {plan.campaign_s:g} s, one by one, then on "
          f"a local cluster of {default_workers()} workers")
     campaign = campaign_throughput(plan.campaign_runs, plan.campaign_s, default_workers())
+    _log(f"batch_speedup: {plan.batch_s:g} s flights, batches of {plan.batch_sizes}, one core")
+    batch = batch_speedup(plan.batch_s, plan.batch_sizes)
 
     ping = statistics.median(pp)
     lock = statistics.median(steps)
@@ -534,6 +554,7 @@ def run(plan: Plan) -> tuple[dict, dict]:
         "sitl_rtf": statistics.median(rtf),
         "realtime_jitter_us": jitter,
         "campaign": campaign,
+        "batch_speedup": batch,
     }
     return doc, detail
 
@@ -575,7 +596,15 @@ def print_table(doc: dict, detail: dict, wall: float) -> None:
               f"{c['runs']} x {c['duration_s']:g} s on {pool['workers']} workers "
               f"({pool['sim_s_per_s']:.0f} sim s/s, start-up {pool['startup_s']:.1f} s); one "
               f"by one {one['flights_per_s']:.2f} ({one['sim_s_per_s']:.0f} sim s/s): "
-              f"{c['pool_speedup']:.2f}x")
+              f"{c['pool_speedup']:.2f}x; batched on one core "
+              f"{c['batched']['flights_per_s']:.2f} ({c['batched_speedup']:.1f}x)")
+    b = doc["batch_speedup"]
+    t.add_row("batch_speedup scalar", f"{b['scalar']:.0f}",
+              f"vehicle-steps/s of gcs simulate's loop, {b['duration_s']:g} s flights")
+    for n, f in b["sizes"].items():
+        t.add_row(f"batch_speedup N={n}", f"{f['speedup']:.1f}x",
+                  f"{f['steps_per_s']:.0f} vehicle-steps/s, {f['bytes_per_vehicle'] / 1000:.1f} "
+                  "kB per vehicle")
     try:
         load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     except OSError:

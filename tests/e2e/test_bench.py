@@ -15,11 +15,11 @@ from groundstation import bench, scaling
 
 def test_bench_json_has_exactly_the_issue_keys(tmp_path):
     tiny = bench.Plan(simulate_s=1.0, repeats=1, pingpong_s=0.3, flight_s=2.0, realtime_s=1.5,
-                      campaign_runs=2, campaign_s=1.0)
+                      campaign_runs=2, campaign_s=1.0, batch_s=0.2, batch_sizes=(1, 10))
     doc, detail = bench.run(tiny)
     assert set(doc) == {"control_step_us", "simulate_rtf", "udp_pingpong_steps_per_s",
                         "lockstep_steps_per_s", "lockstep_vs_pingpong", "sitl_rtf",
-                        "realtime_jitter_us", "campaign"}
+                        "realtime_jitter_us", "campaign", "batch_speedup"}
     assert set(doc["control_step_us"]) == {"median", "p99"}
     assert set(doc["realtime_jitter_us"]) == {"250", "500", "1000"}
     for rate, j in doc["realtime_jitter_us"].items():
@@ -39,7 +39,12 @@ def test_bench_json_has_exactly_the_issue_keys(tmp_path):
     assert 0.0 < detail["rt500"]["cpu"] < 2.0  # the firmware's share of a CPU while flying
     c = doc["campaign"]
     assert c["runs"] == 2 and c["pool"]["workers"] >= 1
-    for k in ("one_by_one", "pool"):  # flights/s and simulated s/s of the same wall time
+    b = doc["batch_speedup"]
+    assert set(b["sizes"]) == {"1", "10"} and b["scalar"] > 0
+    for f in b["sizes"].values():
+        assert f["speedup"] == pytest.approx(f["steps_per_s"] / b["scalar"])
+        assert 0 < f["bytes_per_vehicle"] < 1e6
+    for k in ("one_by_one", "pool", "batched"):  # flights/s, simulated s/s of one wall time
         assert c[k]["flights_per_s"] * c[k]["wall_s"] == pytest.approx(2)
         assert c[k]["sim_s_per_s"] == pytest.approx(c[k]["flights_per_s"] * 1.0)
     json.dumps(doc)  # plain numbers only
