@@ -11,6 +11,7 @@ Exit 1 when the engine failed (stored rows kept), 130 on Ctrl-C (stored rows kep
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import sys
 import time
@@ -50,11 +51,13 @@ def crash_row(task: RunTask, reason: str) -> dict[str, Any]:
     return row
 
 
-def jobs_of(spec: CampaignSpec, todo: list[int]) -> list[list[RunTask]]:
-    """The jobs of the runs to fly: in mode simulate with ``batch``, ``chunk`` runs each (a
-    batch); otherwise one run each."""
+def jobs_of(spec: CampaignSpec, todo: list[int], workers: int) -> list[list[RunTask]]:
+    """The jobs of the runs to fly: in mode simulate with ``batch``, batches of up to ``chunk``
+    runs, but no larger than the runs shared out over the ``workers``; otherwise one run each."""
     ts = tasks(spec, todo)
-    size = spec.chunk if spec.mode == "simulate" and spec.batch else 1
+    size = 1
+    if spec.mode == "simulate" and spec.batch:
+        size = max(1, min(spec.chunk, math.ceil(len(ts) / max(1, workers))))
     return [ts[i:i + size] for i in range(0, len(ts), size)]
 
 
@@ -98,7 +101,8 @@ def _fly(spec: CampaignSpec, st: store.RowStore, todo: list[int], client: Any) -
             st.append(rows)
             bar.advance(rows)
 
-        engine.execute(client, fly_job, jobs_of(spec, todo), on_rows, crash_row)
+        workers = len(client.scheduler_info()["workers"])
+        engine.execute(client, fly_job, jobs_of(spec, todo, workers), on_rows, crash_row)
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:

@@ -3,8 +3,8 @@
 - histograms.png: each metric over the runs that flew the whole duration;
 - metrics_vs_keys.png: each metric against each varied numeric key (runs lost marked apart,
   at the metrics they had when lost);
-- success.png: the success region over the first two varied numeric keys (every run a dot,
-  kept or lost), when the campaign varies two.
+- success.png: the success region over two varied numeric keys (every run a dot, kept or
+  lost), the two that separate kept from lost runs best, when the campaign varies two.
 """
 
 from __future__ import annotations
@@ -87,8 +87,22 @@ def success(path: Path, rows: list[dict[str, Any]], kx: str, ky: str) -> None:
     _save(fig, path)
 
 
+def separation(rows: list[dict[str, Any]], key: str) -> float:
+    """How far apart a key's values are in the runs kept and the runs lost: the difference of
+    their means over the key's standard deviation (0 when no run, or every run, was lost)."""
+    ok = [r[key] for r in rows if r["ok"]]
+    lost = [r[key] for r in rows if not r["ok"]]
+    vals = ok + lost
+    if not ok or not lost:
+        return 0.0
+    mean = sum(vals) / len(vals)
+    sd = math.sqrt(sum((v - mean) ** 2 for v in vals) / len(vals))
+    return abs(sum(ok) / len(ok) - sum(lost) / len(lost)) / sd if sd > 0 else 0.0
+
+
 def draw_all(out: Path, rows: list[dict[str, Any]], keys: list[str]) -> list[str]:
-    """Every plot the rows allow; returns their file names."""
+    """Every plot the rows allow; returns their file names. The success region is drawn over
+    the two keys that separate the runs kept from the runs lost best (``separation``)."""
     numeric = [k for k in keys if _numeric(rows, k) and len({r[k] for r in rows}) > 1]
     names = ["histograms.png"]
     histograms(out / names[0], rows)
@@ -97,5 +111,6 @@ def draw_all(out: Path, rows: list[dict[str, Any]], keys: list[str]) -> list[str
         metrics_vs_keys(out / names[-1], rows, numeric)
     if len(numeric) >= 2:
         names.append("success.png")
-        success(out / names[-1], rows, numeric[0], numeric[1])
+        kx, ky = sorted(numeric, key=lambda k: -separation(rows, k))[:2]
+        success(out / names[-1], rows, kx, ky)
     return names
