@@ -455,7 +455,8 @@ def campaign_pool(runs: int, duration: float, workers: int) -> dict:
     job: ``campaign_one_by_one``'s figures, and the start-up (starting the workers and importing
     the project on each) apart."""
     from groundstation.campaign import engine
-    from groundstation.campaign.command import crash_row, fly_job, tasks
+    from groundstation.campaign.command import fly_job, tasks
+    from groundstation.campaign.runner import crash_row
 
     todo = tasks(campaign_spec(runs, duration), list(range(runs)))
     t0 = time.perf_counter()

@@ -241,7 +241,9 @@ def fly_batch(scs: Sequence[Scenario], duration: float, rate: float,
                 out[int(b.ids[i])] = {**b.tally.numbers(i), "sat_steps": int(b.tally.sat_steps[i]),
                                       "failure": why}
             if failures:
-                b.keep(np.flatnonzero(~np.isin(np.arange(len(b.ids)), list(failures))))
+                flying = np.ones(len(b.ids), dtype=bool)
+                flying[list(failures)] = False
+                b.keep(np.flatnonzero(flying))
             if len(b.ids) == 0:
                 break
     return out  # type: ignore[return-value]

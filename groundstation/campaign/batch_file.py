@@ -22,11 +22,10 @@ from pathlib import Path
 from typing import Any
 
 from groundstation.campaign import keys as K
+from groundstation.campaign.results import TAIL
 from groundstation.campaign.runner import METRICS, RunTask, scenario_doc
 from groundstation.errors import UsageError
 from sim_bridge.scenario import ScenarioError, parse_scenario, resolve
-
-TAIL = ("sat_steps", "ok", "reason", "wall_s")
 
 
 def _value(key: str, text: str) -> Any:

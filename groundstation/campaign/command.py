@@ -20,7 +20,7 @@ from typing import Any
 
 from fcu.platform.argtypes import int_range
 from groundstation.campaign import store
-from groundstation.campaign.runner import METRICS, RunTask, key_columns, run_tasks
+from groundstation.campaign.runner import RunTask, crash_row, run_tasks
 from groundstation.campaign.spec import CampaignSpec, load_spec
 from groundstation.errors import UsageError
 from groundstation.run_options import checked_out_dir, make_out_dir
@@ -41,14 +41,6 @@ def tasks(spec: CampaignSpec, runs: list[int]) -> list[RunTask]:
 def fly_job(job: list[RunTask]) -> list[dict[str, Any]]:
     """A worker's job: its runs (batched where they can be, runner.run_tasks)."""
     return run_tasks(job)
-
-
-def crash_row(task: RunTask, reason: str) -> dict[str, Any]:
-    """The row of a run that could not be flown at all."""
-    row: dict[str, Any] = {"run": task.run, "seed": task.seed, **key_columns(task.values)}
-    row.update({m: float("nan") for m in METRICS})
-    row.update({"sat_steps": 0, "ok": False, "reason": reason, "wall_s": 0.0})
-    return row
 
 
 def jobs_of(spec: CampaignSpec, todo: list[int], workers: int) -> list[list[RunTask]]:

@@ -116,6 +116,11 @@ def _finish(row: dict, m: dict, sat_steps: int, reason: str, t0: float,
     return row
 
 
+def crash_row(task: RunTask, reason: str) -> dict[str, Any]:
+    """The row of a run that could not be flown at all (its job killed its workers)."""
+    return _finish(_row(task), {m: math.nan for m in METRICS}, 0, reason, 0.0, 0.0)
+
+
 def run_tasks(tasks: list[RunTask]) -> list[dict[str, Any]]:
     """Fly runs; their rows in the same order. Runs in mode simulate with ``batch`` fly together
     wherever they can (groundstation.analysis.batch: same rate, duration and path structure, no
