@@ -33,7 +33,7 @@ Figures (medians where a measurement is repeated; JSON keys in brackets):
 
 Every process binds ports the kernel reported free; all files live in temporary directories.
 --quick shortens every run (simulate and flights 20 s, real time 10 s per rate, ping-pong 1 s,
-campaign 8 runs of 10 s).
+campaign 32 runs of 5 s, batch_speedup 4 s flights).
 """
 
 from __future__ import annotations
@@ -72,15 +72,15 @@ class Plan:
     pingpong_s: float = 3.0  # wall seconds per ping-pong
     flight_s: float = 200.0  # simulated seconds per lockstep flight
     realtime_s: float = 30.0  # wall seconds of flight per real-time rate
-    campaign_runs: int = 16  # runs of the campaign throughput
-    campaign_s: float = 20.0  # simulated seconds per campaign run
+    campaign_runs: int = 64  # runs of the campaign throughput
+    campaign_s: float = 10.0  # simulated seconds per campaign run
     batch_s: float = 20.0  # simulated seconds of every batch_speedup flight
     batch_sizes: tuple[int, ...] = (1, 10, 100, 1000, 4000)
 
 
 FULL = Plan()
-QUICK = Plan(simulate_s=20.0, pingpong_s=1.0, flight_s=20.0, realtime_s=10.0, campaign_runs=8,
-             campaign_s=10.0, batch_s=4.0)
+QUICK = Plan(simulate_s=20.0, pingpong_s=1.0, flight_s=20.0, realtime_s=10.0, campaign_runs=32,
+             campaign_s=5.0, batch_s=4.0)
 
 
 def _log(text: str) -> None:
@@ -376,12 +376,13 @@ def _cpu_seconds(pid: int) -> float:
 
 
 # -- campaigns -------------------------------------------------------------------------------
-def campaign_spec(runs: int, duration: float):
+def campaign_spec(runs: int, duration: float, batch: bool = False):
     """The benchmark's campaign: the paper for ``duration`` s, the true mass drawn in
-    [1.5, 2.5] kg, ``runs`` runs (mode simulate)."""
+    [1.5, 2.5] kg, ``runs`` runs (mode simulate; batched or every run alone)."""
     from groundstation.campaign.spec import parse_spec
 
-    doc = {"scenario": "paper", "runs": runs, "seed": 1, "override": {"run.duration": duration},
+    doc = {"scenario": "paper", "runs": runs, "seed": 1, "batch": batch,
+           "override": {"run.duration": duration},
            "vary": {"vehicle.m": {"uniform": [1.5, 2.5]}}}
     return parse_spec(doc, "bench", Path("."))
 
@@ -476,11 +477,12 @@ def campaign_pool(runs: int, duration: float, workers: int) -> dict:
 
 
 def campaign_batched(runs: int, duration: float) -> dict:
-    """``campaign_spec``'s runs as the campaign flies them by default: one batch, in this
-    process (one core); ``campaign_one_by_one``'s figures."""
+    """``campaign_spec``'s runs as the campaign flies them by default: one batch (when there are
+    at least batch.MIN_BATCH of them), in this process (one core); ``campaign_one_by_one``'s
+    figures."""
     from groundstation.campaign.command import fly_job, tasks
 
-    todo = tasks(campaign_spec(runs, duration), list(range(runs)))
+    todo = tasks(campaign_spec(runs, duration, batch=True), list(range(runs)))
     t0 = time.perf_counter()
     rows = fly_job(todo)
     wall = time.perf_counter() - t0

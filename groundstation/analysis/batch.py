@@ -43,6 +43,9 @@ from sim_bridge.scenario import Scenario
 
 #: vehicles per batch a campaign flies together (docs/performance.md: batch_speedup)
 CHUNK = 1000
+#: fewer vehicles than this fly faster one by one (a batch's step has a fixed cost: gcs bench's
+#: batch_speedup measured 0.86x at 10 vehicles, 8x at 100)
+MIN_BATCH = 16
 
 
 def batchable(sc: Scenario) -> bool:

@@ -121,13 +121,15 @@ def crash_row(task: RunTask, reason: str) -> dict[str, Any]:
     return _finish(_row(task), {m: math.nan for m in METRICS}, 0, reason, 0.0, 0.0)
 
 
-def run_tasks(tasks: list[RunTask]) -> list[dict[str, Any]]:
+def run_tasks(tasks: list[RunTask], min_batch: int | None = None) -> list[dict[str, Any]]:
     """Fly runs; their rows in the same order. Runs in mode simulate with ``batch`` fly together
     wherever they can (groundstation.analysis.batch: same rate, duration and path structure, no
-    waypoint mission), the others one by one (``run_task``). A batched run's ``wall_s`` is its
-    share of its batch's wall time."""
-    from groundstation.analysis.batch import batch_key, batchable, fly_batch
+    waypoint mission) and are at least ``min_batch`` (default batch.MIN_BATCH: fewer fly faster
+    alone), the others one by one (``run_task``). A batched run's ``wall_s`` is its share of its
+    batch's wall time."""
+    from groundstation.analysis.batch import MIN_BATCH, batch_key, batchable, fly_batch
 
+    least = MIN_BATCH if min_batch is None else min_batch
     rows: dict[int, dict[str, Any]] = {}
     groups: dict[tuple, list[tuple[RunTask, Scenario]]] = {}
     for task in tasks:
@@ -144,6 +146,9 @@ def run_tasks(tasks: list[RunTask]) -> list[dict[str, Any]]:
             continue
         groups.setdefault(batch_key(sc, sc.duration, sc.rate), []).append((task, sc))
     for (_, duration, *_), items in groups.items():
+        if len(items) < least:
+            rows.update((task.run, run_task(task)) for task, _ in items)
+            continue
         t0 = time.perf_counter()
         scs = [sc for _, sc in items]
         res = fly_batch(scs, duration, scs[0].rate, [_transient(t, sc) for t, sc in items])

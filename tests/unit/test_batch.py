@@ -81,7 +81,7 @@ def test_a_random_batch_flies_as_its_vehicles_alone(seed):
 def test_campaign_rows_batched_equal_rows_alone_and_a_mission_falls_back():
     spec = spec_for(17, 8, 1.5)
     ts = tasks(spec, list(range(8)))
-    batched = run_tasks(ts)
+    batched = run_tasks(ts, min_batch=2)  # batched, though 8 would fly faster alone
     for t, row in zip(ts, batched):
         alone = run_task(t)
         assert alone["ok"] == row["ok"] and alone["reason"] == row["reason"]
@@ -95,7 +95,7 @@ def test_campaign_rows_batched_equal_rows_alone_and_a_mission_falls_back():
     sq = parse_spec({"scenario": "square", "runs": 2, "override": {"run.duration": 0.5},
                      "vary": {"vehicle.m": {"uniform": [1.8, 2.2]}}}, "sq.toml", Path("."))
     sts = tasks(sq, [0, 1])
-    for t, row in zip(sts, run_tasks(sts)):
+    for t, row in zip(sts, run_tasks(sts, min_batch=2)):
         alone = run_task(t)
         assert {k: v for k, v in row.items() if k != "wall_s"} == \
             {k: v for k, v in alone.items() if k != "wall_s"}
