@@ -122,7 +122,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             try:
                 client, cluster = engine.connect(workers, args.scheduler)
             except OSError as e:
-                print(f"gcs: error: campaign: cannot reach the scheduler {args.scheduler}: {e}",
+                print(f"gcs: error: campaign: cannot start the engine on {where}: {e}",
                       file=sys.stderr)
                 return 1
             try:
