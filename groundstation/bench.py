@@ -18,6 +18,12 @@ Figures (medians where a measurement is repeated; JSON keys in brackets):
   [lockstep_vs_pingpong] its ratio to the ping-pong;
 - [sitl_rtf] real-time factor of ``gcs sitl paper`` at the default rate (the flight phase of
   ``groundstation.sitl.fly``, the same flights as lockstep_steps_per_s);
+- [campaign] a campaign's throughput (``groundstation.campaign``, mode simulate): its runs
+  one by one in this process against a local Dask cluster of one worker per CPU, in flights
+  per second and simulated seconds per wall second, the cluster's start-up apart;
+- [batch_speedup] vehicle-steps per second of batches of N vehicles
+  (groundstation.analysis.batch) against gcs simulate's scalar loop, on one core, and the
+  batch's memory per vehicle;
 - [realtime_jitter_us] the firmware in ``--mode realtime`` at 250, 500 and 1000 Hz against a
   ``--realtime`` bridge, armed and flying the paper, while a ground station on both of its
   ground-station links (gcs and api port) streams every telemetry message at 50 Hz and keeps
@@ -26,7 +32,8 @@ Figures (medians where a measurement is repeated; JSON keys in brackets):
   connection and parameter upload are in the figures too.
 
 Every process binds ports the kernel reported free; all files live in temporary directories.
---quick shortens every run (simulate and flights 20 s, real time 10 s per rate, ping-pong 1 s).
+--quick shortens every run (simulate and flights 20 s, real time 10 s per rate, ping-pong 1 s,
+campaign 32 runs of 5 s, batch_speedup 4 s flights).
 """
 
 from __future__ import annotations
@@ -46,6 +53,8 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
+from groundstation.launcher import free_ports
+
 PAYLOAD = b"x" * 64
 REALTIME_RATES = (250, 500, 1000)
 RT_PRIORITY = 50  # SCHED_FIFO priority asked for the real-time processes (refused: normal)
@@ -63,29 +72,19 @@ class Plan:
     pingpong_s: float = 3.0  # wall seconds per ping-pong
     flight_s: float = 200.0  # simulated seconds per lockstep flight
     realtime_s: float = 30.0  # wall seconds of flight per real-time rate
+    campaign_runs: int = 64  # runs of the campaign throughput
+    campaign_s: float = 10.0  # simulated seconds per campaign run
+    batch_s: float = 20.0  # simulated seconds of every batch_speedup flight
+    batch_sizes: tuple[int, ...] = (1, 10, 100, 1000, 4000)
 
 
 FULL = Plan()
-QUICK = Plan(simulate_s=20.0, pingpong_s=1.0, flight_s=20.0, realtime_s=10.0)
+QUICK = Plan(simulate_s=20.0, pingpong_s=1.0, flight_s=20.0, realtime_s=10.0, campaign_runs=32,
+             campaign_s=5.0, batch_s=4.0)
 
 
 def _log(text: str) -> None:
     print(f"bench: {text}", file=sys.stderr, flush=True)
-
-
-def free_ports(n: int) -> list[int]:
-    """``n`` distinct UDP ports on 127.0.0.1 the kernel handed out as free (bound to port 0
-    together, then released for the processes that will bind them)."""
-    socks = []
-    try:
-        for _ in range(n):
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            socks.append(s)
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
 
 
 def _percentile(sorted_xs: list[float], q: float) -> float:
@@ -377,6 +376,134 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+# -- campaigns -------------------------------------------------------------------------------
+def campaign_spec(runs: int, duration: float, batch: bool = False):
+    """The benchmark's campaign: the paper for ``duration`` s, the true mass drawn in
+    [1.5, 2.5] kg, ``runs`` runs (mode simulate; batched or every run alone)."""
+    from groundstation.campaign.spec import parse_spec
+
+    doc = {"scenario": "paper", "runs": runs, "seed": 1, "batch": batch,
+           "override": {"run.duration": duration},
+           "vary": {"vehicle.m": {"uniform": [1.5, 2.5]}}}
+    return parse_spec(doc, "bench", Path("."))
+
+
+def _warm_worker() -> None:
+    import groundstation.analysis.simulate  # noqa: F401
+    import groundstation.campaign.runner  # noqa: F401
+
+
+def _batch_scenarios(n: int, duration: float) -> list:
+    from groundstation.campaign.command import tasks
+    from groundstation.campaign.runner import scenario_of
+
+    return [scenario_of(t) for t in tasks(campaign_spec(n, duration), list(range(n)))]
+
+
+def batch_speedup(duration: float, sizes: tuple[int, ...], scalar_runs: int = 3) -> dict:
+    """Vehicle-steps per second of ``campaign_spec``'s scenarios flown as one batch
+    (groundstation.analysis.batch.fly_batch) for ``duration`` s at each batch size, against the
+    scalar path (``run_closed_loop``, gcs simulate's loop: ``scalar_runs`` of them one after the
+    other), all in this process, on one core; and the batch's memory per vehicle (tracemalloc's
+    peak of the flight, numpy's arrays included, over the vehicles). Returns {"scalar": steps/s,
+    "sizes": {N: {"steps_per_s", "speedup", "bytes_per_vehicle"}}}."""
+    import tracemalloc
+
+    from groundstation.analysis.batch import fly_batch
+    from groundstation.analysis.simulate import run_closed_loop
+
+    rate = 500.0
+    steps = int(round(duration * rate))
+    scs = _batch_scenarios(scalar_runs, duration)
+    t0 = time.perf_counter()
+    for sc in scs:
+        run_closed_loop(sc, duration, rate)
+    scalar = scalar_runs * (steps + 1) / (time.perf_counter() - t0)
+    out: dict = {"scalar": scalar, "duration_s": duration, "sizes": {}}
+    for n in sizes:
+        scs = _batch_scenarios(n, duration)
+        t0 = time.perf_counter()
+        fly_batch(scs, duration, rate, [duration / 4] * n)
+        rate_n = n * (steps + 1) / (time.perf_counter() - t0)
+        tracemalloc.start()
+        fly_batch(scs, min(duration, 0.2), rate, [0.0] * n)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        out["sizes"][str(n)] = {"steps_per_s": rate_n, "speedup": rate_n / scalar,
+                                "bytes_per_vehicle": peak / n}
+    return out
+
+
+def _figures(runs: int, duration: float, wall: float) -> dict:
+    return {"wall_s": wall, "flights_per_s": runs / wall, "sim_s_per_s": runs * duration / wall}
+
+
+def campaign_one_by_one(runs: int, duration: float) -> dict:
+    """``campaign_spec``'s runs one after the other in this process: wall seconds, flights per
+    second, simulated seconds per wall second."""
+    from groundstation.campaign.command import fly_job, tasks
+
+    todo = tasks(campaign_spec(runs, duration), list(range(runs)))
+    t0 = time.perf_counter()
+    rows = [row for t in todo for row in fly_job([t])]
+    wall = time.perf_counter() - t0
+    if not all(r["ok"] for r in rows):
+        raise RuntimeError("a benchmark campaign run was lost")
+    return _figures(runs, duration, wall)
+
+
+def campaign_pool(runs: int, duration: float, workers: int) -> dict:
+    """``campaign_spec``'s runs on a local Dask cluster of ``workers`` processes, one run per
+    job: ``campaign_one_by_one``'s figures, and the start-up (starting the workers and importing
+    the project on each) apart."""
+    from groundstation.campaign import engine
+    from groundstation.campaign.command import fly_job, tasks
+    from groundstation.campaign.runner import crash_row
+
+    todo = tasks(campaign_spec(runs, duration), list(range(runs)))
+    t0 = time.perf_counter()
+    client, cluster = engine.connect(workers, None)
+    rows: list = []
+    try:
+        client.run(_warm_worker)
+        startup = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        engine.execute(client, fly_job, [[t] for t in todo], rows.extend, crash_row)
+        wall = time.perf_counter() - t0
+    finally:
+        engine.close(client, cluster)
+    if len(rows) != runs or not all(r["ok"] for r in rows):
+        raise RuntimeError("a benchmark campaign run was lost")
+    return {**_figures(runs, duration, wall), "workers": workers, "startup_s": startup}
+
+
+def campaign_batched(runs: int, duration: float) -> dict:
+    """``campaign_spec``'s runs as the campaign flies them by default: one batch (when there are
+    at least batch.MIN_BATCH of them), in this process (one core); ``campaign_one_by_one``'s
+    figures."""
+    from groundstation.campaign.command import fly_job, tasks
+
+    todo = tasks(campaign_spec(runs, duration, batch=True), list(range(runs)))
+    t0 = time.perf_counter()
+    rows = fly_job(todo)
+    wall = time.perf_counter() - t0
+    if not all(r["ok"] for r in rows):
+        raise RuntimeError("a benchmark campaign run was lost")
+    return _figures(runs, duration, wall)
+
+
+def campaign_throughput(runs: int, duration: float, workers: int) -> dict:
+    """A campaign of ``runs`` flights of ``duration`` simulated s, one by one, on a local
+    cluster of ``workers`` processes (one run per job) and batched on one core; the speed-ups
+    of the last two over the first."""
+    one = campaign_one_by_one(runs, duration)
+    pool = campaign_pool(runs, duration, workers)
+    batched = campaign_batched(runs, duration)
+    return {"runs": runs, "duration_s": duration, "one_by_one": one, "pool": pool,
+            "batched": batched, "pool_speedup": one["wall_s"] / pool["wall_s"],
+            "batched_speedup": one["wall_s"] / batched["wall_s"]}
+
+
 # -- the whole bench -------------------------------------------------------------------------
 def run(plan: Plan) -> tuple[dict, dict]:
     """Every figure; returns (the JSON document, details for the table)."""
@@ -412,6 +539,14 @@ def run(plan: Plan) -> tuple[dict, dict]:
         detail[f"rt{rate}"] = j
         jitter[str(rate)] = {k: j[k] for k in ("p50", "p99", "max", "overruns")}
 
+    from groundstation.campaign.engine import default_workers
+
+    _log(f"campaign: {plan.campaign_runs} runs of {plan.campaign_s:g} s, one by one, then on "
+         f"a local cluster of {default_workers()} workers")
+    campaign = campaign_throughput(plan.campaign_runs, plan.campaign_s, default_workers())
+    _log(f"batch_speedup: {plan.batch_s:g} s flights, batches of {plan.batch_sizes}, one core")
+    batch = batch_speedup(plan.batch_s, plan.batch_sizes)
+
     ping = statistics.median(pp)
     lock = statistics.median(steps)
     doc = {
@@ -422,6 +557,8 @@ def run(plan: Plan) -> tuple[dict, dict]:
         "lockstep_vs_pingpong": lock / ping,
         "sitl_rtf": statistics.median(rtf),
         "realtime_jitter_us": jitter,
+        "campaign": campaign,
+        "batch_speedup": batch,
     }
     return doc, detail
 
@@ -457,6 +594,21 @@ def print_table(doc: dict, detail: dict, wall: float) -> None:
         t.add_row(f"realtime_jitter_us {rate} Hz", f"p50 {j['p50']}",
                   f"p99 {j['p99']}, max {j['max']} us, overruns {j['overruns']}; "
                   f"{d['steps']} steps, ATTITUDE rx {rx} Hz (gcs/api)")
+    c = doc["campaign"]
+    one, pool = c["one_by_one"], c["pool"]
+    t.add_row("campaign flights/s", f"{pool['flights_per_s']:.2f}",
+              f"{c['runs']} x {c['duration_s']:g} s on {pool['workers']} workers "
+              f"({pool['sim_s_per_s']:.0f} sim s/s, start-up {pool['startup_s']:.1f} s); one "
+              f"by one {one['flights_per_s']:.2f} ({one['sim_s_per_s']:.0f} sim s/s): "
+              f"{c['pool_speedup']:.2f}x; batched on one core "
+              f"{c['batched']['flights_per_s']:.2f} ({c['batched_speedup']:.1f}x)")
+    b = doc["batch_speedup"]
+    t.add_row("batch_speedup scalar", f"{b['scalar']:.0f}",
+              f"vehicle-steps/s of gcs simulate's loop, {b['duration_s']:g} s flights")
+    for n, f in b["sizes"].items():
+        t.add_row(f"batch_speedup N={n}", f"{f['speedup']:.1f}x",
+                  f"{f['steps_per_s']:.0f} vehicle-steps/s, {f['bytes_per_vehicle'] / 1000:.1f} "
+                  "kB per vehicle")
     try:
         load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     except OSError:

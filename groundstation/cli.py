@@ -8,6 +8,8 @@ only builds the parser and maps errors to exit codes (nothing imports it).
     gcs takeoff | goto | hold | land | rtl | mode  its flight modes (groundstation.modes)
     gcs watch                                      a live view (groundstation.watch)
     gcs bench                                      performance figures (groundstation.bench_command)
+    gcs campaign                                   Monte Carlo runs and sweeps on Dask
+                                                   (groundstation.campaign.command)
 
 Exit codes (groundstation.errors): 0 success, 2 bad input (the message names what is wrong;
 nothing is written), 1 a run that failed, 130 interrupted.
@@ -20,6 +22,7 @@ import signal
 import sys
 
 from groundstation import bench_command, commands, modes, offline, sitl, watch
+from groundstation.campaign import command as campaign
 from groundstation.client.vehicle import ClientError
 from groundstation.errors import EXIT_BAD_INPUT, UsageError
 from sim_bridge.scenario import ScenarioError
@@ -42,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     modes.add_parsers(sub)
     watch.add_parser(sub)
     bench_command.add_parser(sub)
+    campaign.add_parser(sub)
     return ap
 
 

@@ -15,6 +15,9 @@ maneuver time t [s]. Its parts:
 
 The flight modes' legs are fcu.reference.legs.LegReference, the same contract.
 
+``xp`` (fcu.xp): SCALAR for the firmware; ARRAY when the path's and profiles' coefficients are
+numpy arrays over a batch of vehicles (the parametric path only: a spline flies alone).
+
 World frame ENU, metres, seconds, radians.
 """
 
@@ -25,20 +28,22 @@ from typing import Protocol
 
 from fcu.contracts import ReferenceSample, Vec3
 from fcu.reference.profiles import SpeedScale
+from fcu.xp import SCALAR, Namespace
 
 
 class PathLike(Protocol):
-    def eval(self, rho: float) -> tuple[Vec3, Vec3, Vec3]: ...
+    def eval(self, rho: float, xp: Namespace = SCALAR) -> tuple[Vec3, Vec3, Vec3]: ...
 
 
 class SpeedLike(Protocol):
-    def eval(self, rho: float, rd1: Vec3, rd2: Vec3, t: float) -> tuple[float, float, float]: ...
+    def eval(self, rho: float, rd1: Vec3, rd2: Vec3, t: float,
+             xp: Namespace = SCALAR) -> tuple[float, float, float]: ...
 
 
 class YawLike(Protocol):
     """psi_d(t) with its first two time derivatives [rad, rad/s, rad/s^2]."""
 
-    def eval(self, t: float) -> tuple[float, float, float]: ...
+    def eval(self, t: float, xp: Namespace = SCALAR) -> tuple[float, float, float]: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,19 +55,21 @@ class PathReference:
     yaw: YawLike
     scale: SpeedScale | None = None
     label: str = ""
+    xp: Namespace = SCALAR
 
     def geometry(self, rho: float, t: float) -> tuple[Vec3, Vec3, Vec3]:
         """(r_d, r_d^rho, r_d^rho rho) at rho (the path does not depend on t)."""
-        return self.path.eval(rho)
+        return self.path.eval(rho, self.xp)
 
     def eval(self, rho: float, t: float) -> ReferenceSample:
         """The reference at path variable ``rho`` and maneuver time ``t`` [s]."""
-        rd, rd1, rd2 = self.path.eval(rho)
-        vs, vs_rho, vs_t = self.speed.eval(rho, rd1, rd2, t)
+        xp = self.xp
+        rd, rd1, rd2 = self.path.eval(rho, xp)
+        vs, vs_rho, vs_t = self.speed.eval(rho, rd1, rd2, t, xp)
         if self.scale is not None:
             k, kdot = self.scale.eval(t)
             vs, vs_rho, vs_t = k * vs, k * vs_rho, k * vs_t + kdot * vs
-        psi_d, _, _ = self.yaw.eval(t)
+        psi_d, _, _ = self.yaw.eval(t, xp)
         return ReferenceSample(rd, rd1, rd2, vs, vs_rho, vs_t, psi_d)
 
     def with_scale(self, scale: SpeedScale | None) -> PathReference:
