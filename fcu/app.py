@@ -52,6 +52,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fcu.contracts import ActuatorOutputs, Severity
 from fcu.mavlink.link import Addr, UdpLink
+from fcu.modules.control_allocator import allocation_input, allocation_problem, motor_output
 from fcu.modules.core import FirmwareCore
 from fcu.modules.gcs import streams
 from fcu.modules.gcs.commands import CommandDispatcher
@@ -230,6 +231,8 @@ class Firmware:
         """The parameter server's whole-table check: the path's Assumption 1, and, in flight,
         that the change does not drop the vehicle."""
         problem = table_problem(values, changed)
+        if problem is None and (changed is None or allocation_input(changed)):
+            problem = allocation_problem(values)
         core = getattr(self, "core", None)  # None while the store loads at boot
         if problem is None and core is not None:
             problem = core.in_flight_problem(values, changed)
@@ -269,7 +272,7 @@ class Firmware:
             load_permille=self.loop.load_permille, dropped=dropped,
             drop_rate_permyriad=int(10000 * dropped / rx) if rx else 0, missed=fc.missed,
             duplicates=fc.duplicates, resets=fc.resets, overruns=self.loop.overruns,
-            sat_count=sum(core.controller.c.saturations.values()), lockstep=self.lockstep,
+            sat_count=sum(core.saturations().values()), lockstep=self.lockstep,
             jitter_us=self.loop.jitter_window_max, row=self.last_row,
             row_usec=self.last_row_usec, store_ok=self.params.save_error is None)
 
@@ -310,7 +313,12 @@ class Firmware:
         if 0.0 < d <= 1.0:  # simulated time passed (a bigger jump is a new plant's clock)
             self.gcs_silence_fw += d
         self.fw_time = time_usec / 1e6
-        return ActuatorOutputs(time_usec, wrench, core.armed, core.running, True)
+        return core.outputs(time_usec, wrench, True, self.motor_output())
+
+    def motor_output(self) -> bool:
+        """Whether the plant gets motor commands: always on the PX4 simulator link, on the
+        native link when CA_OUT_MODE = 1 (fcu.modules.control_allocator)."""
+        return self.plant.motors or motor_output(self.core.values)
 
     def _plant_reset(self) -> None:
         self.core.plant_reset()
@@ -334,7 +342,7 @@ class Firmware:
             self._check_gcs()
             self.stream()
             return
-        self.plant.send(ActuatorOutputs(fw_usec, wrench, core.armed, core.running, False))
+        self.plant.send(core.outputs(fw_usec, wrench, False, self.motor_output()))
         self._after_step()
 
     def _stalled(self, late: float, now: float) -> None:
@@ -477,7 +485,7 @@ class Firmware:
         core = self.core
         fc = self.plant.clock.c
         cc = core.controller.c
-        sat = ", ".join(f"{k} {v}" for k, v in cc.saturations.items() if v) or "none"
+        sat = ", ".join(f"{k} {v}" for k, v in core.saturations().items() if v) or "none"
         parts = [f"fcu: {self.mode} exit: frames {fc.frames}, steps {cc.steps}, duplicates "
                  f"{fc.duplicates}, resets {fc.resets}, missed {fc.missed}, late {fc.late}, "
                  f"dropped {self.dropped_total()}, non-finite {cc.nonfinite}, failsafes "

@@ -6,6 +6,7 @@ these, so a reader finds what crosses a boundary here and nowhere else:
     plant --VehicleState--> wire --Measurement--> controller       (sim_bridge.plant, fcu.mavlink)
     navigator --Reference (ReferenceSample at rho, t)--> controller  (fcu.modules.navigator)
     controller --Wrench--> plant link --ActuatorOutputs--> plant     (fcu.modules.controller)
+    Wrench --control allocation--> ActuatorOutputs.motors            (fcu.modules.control_allocator)
     commander --VehicleStatus--> streams, plant link, HEARTBEAT      (fcu.modules.commander)
 
 Frames: world ENU (x east, y north, z up), body FLU, SI units, radians. NED/FRD exist only at
@@ -81,13 +82,16 @@ class ActuatorOutputs:
     """What the firmware sends the plant for one frame: the wrench, and the flags the plant
     gates its integration on (``armed``; ``auto``: a maneuver runs, which a scenario's test
     stand waits for). ``time_usec`` is the frame this answers (lockstep) or the firmware
-    clock (real time) [us]."""
+    clock (real time) [us]. ``motors``: normalized motor commands [0, 1], one per rotor, when
+    the plant takes motor commands (the control allocation's output, fcu.control.allocation);
+    empty when it takes the wrench itself (the paper's plant (2.1))."""
 
     time_usec: int
     wrench: Wrench
     armed: bool
     auto: bool
     lockstep: bool
+    motors: tuple[float, ...] = ()
 
 
 class ReferenceSample(NamedTuple):

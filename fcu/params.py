@@ -19,10 +19,15 @@ from dataclasses import dataclass
 
 MAX_TERMS = 4
 AXES = ("x", "y", "z")
+MAX_ROTORS = 8  # rotors the allocation table has rows for (CA_ROTOR0_* .. CA_ROTOR7_*)
 
 #: Path term function codes as stored in the integer parameters ``PTH_<A><i>_F``.
 FUNCTION_CODES: dict[str, int] = {"off": 0, "lin": 1, "sin": 2, "cos": 3, "atan": 4, "tanh": 5}
 FUNCTION_NAMES: dict[int, str] = {v: k for k, v in FUNCTION_CODES.items()}
+
+#: What the firmware sends its plant, as stored in ``CA_OUT_MODE``.
+OUTPUT_MODES: dict[str, int] = {"wrench": 0, "motors": 1}
+OUTPUT_MODE_NAMES: dict[int, str] = {v: k for k, v in OUTPUT_MODES.items()}
 
 #: Speed assignment modes as stored in ``SPD_MODE``.
 SPEED_MODES: dict[str, int] = {"rate": 0, "speed": 1}
@@ -179,6 +184,43 @@ _PAPER_PATH: dict[str, tuple[float, list[tuple[str, float, float, float]]]] = {
 }
 
 
+# PX4's quad-X (CA_AIRFRAME 0, geometry as its 4001 quadx airframe): rotor 0 front right and 1
+# rear left counter-clockwise (KM > 0), 2 front left and 3 rear right clockwise; FRD positions.
+_QUAD_X: tuple[tuple[float, float, float], ...] = (
+    (0.17, 0.17, 0.05), (-0.17, -0.17, 0.05), (0.17, -0.17, -0.05), (-0.17, 0.17, -0.05))
+
+
+def _allocation_rows() -> list[ParamDef]:
+    """The control allocator's parameters, by PX4's names (fcu.control.allocation)."""
+    P = ParamDef
+    rows = [
+        P("CA_OUT_MODE", "enum", 0, 0, 1, "allocation.output",
+          "what the native plant link sends: 0 thrust and torque (the paper's plant (2.1)), "
+          "1 normalized motor commands from the control allocation (a rotor plant; the PX4 "
+          "simulator link always sends motor commands)", "i"),
+        P("CA_ROTOR_COUNT", "-", 4, 4, MAX_ROTORS, "allocation.rotor_count",
+          "number of rotors the allocation drives (their commands in controls[0..n-1])", "i"),
+        P("THR_MDL_FAC", "-", 1.0, 0.0, 1.0, "allocation.thr_mdl_fac",
+          "thrust curve f = a c^2 + (1 - a) c of a motor command c (1: thrust as the square of "
+          "a command proportional to rotor speed)"),
+    ]
+    for i in range(MAX_ROTORS):
+        px, py, km = _QUAD_X[i] if i < len(_QUAD_X) else (0.0, 0.0, 0.05)
+        where = f"allocation.rotors.{i}"
+        rows += [
+            P(f"CA_ROTOR{i}_PX", "m", px, -100.0, 100.0, f"{where}.px",
+              f"rotor {i} position forward of the centre of mass (body FRD x, as PX4)"),
+            P(f"CA_ROTOR{i}_PY", "m", py, -100.0, 100.0, f"{where}.py",
+              f"rotor {i} position right of the centre of mass (body FRD y, as PX4)"),
+            P(f"CA_ROTOR{i}_KM", "m", km, -10.0, 10.0, f"{where}.km",
+              f"rotor {i} yaw moment per newton of thrust about FRD z (> 0: counter-clockwise "
+              "rotor seen from above)"),
+            P(f"CA_ROTOR{i}_CT", "N", 15.0, 1e-3, 1e4, f"{where}.ct",
+              f"rotor {i} thrust at full command (the maximum thrust of the rotor)"),
+        ]
+    return rows
+
+
 def _path_rows() -> list[ParamDef]:
     rows: list[ParamDef] = []
     for axis in AXES:
@@ -205,7 +247,7 @@ def _path_rows() -> list[ParamDef]:
 
 
 #: The table, in a fixed order (this order is the MAVLink param_index).
-PARAMS: tuple[ParamDef, ...] = tuple(_core_rows() + _path_rows())
+PARAMS: tuple[ParamDef, ...] = tuple(_core_rows() + _path_rows() + _allocation_rows())
 BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAMS}
 BY_KEY: dict[str, ParamDef] = {p.key: p for p in PARAMS}
 
@@ -238,13 +280,14 @@ def validate(values: dict[str, float]) -> list[str]:
     return errors
 
 
-def markdown_table() -> str:
-    """Render the table as Markdown (docs/parameters.md is generated from this)."""
+def markdown_table(rows: tuple[ParamDef, ...] = PARAMS) -> str:
+    """Render the table (or another table of rows, e.g. the plant's) as Markdown
+    (docs/parameters.md is generated from this)."""
     lines = [
         "| name | unit | default | range | scenario key | meaning |",
         "|---|---|---|---|---|---|",
     ]
-    for p in PARAMS:
+    for p in rows:
         lines.append(
             f"| `{p.name}` | {p.unit} | {_fmt(p.default)} | [{_fmt(p.lo)}, {_fmt(p.hi)}] "
             f"| `{p.key}` | {p.meaning} |"

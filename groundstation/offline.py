@@ -3,7 +3,7 @@
     gcs simulate SCENARIO --out DIR [--duration S] [--rate HZ] [--transient S]
     gcs plot LOG [--out DIR] [--mass KG]     Figures 3-6 from a telemetry.csv or a .tlog
     gcs scenarios                            the built-in scenarios
-    gcs params [--markdown]                  the parameter table
+    gcs params [--markdown] [--plant]        the parameter table (or the plant's)
 """
 
 from __future__ import annotations
@@ -112,10 +112,16 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 def cmd_params(args: argparse.Namespace) -> int:
     from fcu import params
 
+    rows = params.PARAMS
+    if args.plant:
+        from sim_bridge.plant import VEHICLE
+        from sim_bridge.wind import WIND
+
+        rows = VEHICLE + WIND
     if args.markdown:
-        sys.stdout.write(params.markdown_table())
+        sys.stdout.write(params.markdown_table(rows))
         return 0
-    for p in params.PARAMS:
+    for p in rows:
         print(f"{p.name:16s} {p.default:<12g} {p.unit:8s} [{p.lo:g}, {p.hi:g}]  {p.meaning}")
     return 0
 
@@ -138,4 +144,7 @@ def add_parsers(sub: Any) -> None:
 
     pp = sub.add_parser("params", help="print the parameter table")
     pp.add_argument("--markdown", action="store_true", help="as a Markdown table")
+    pp.add_argument("--plant", action="store_true",
+                    help="the plant's true vehicle and wind (sim-bridge's tables, scenario keys "
+                         "vehicle.* and wind.*), not the firmware's parameters")
     pp.set_defaults(func=cmd_params)

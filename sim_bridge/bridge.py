@@ -52,6 +52,7 @@ Frames: the state is the plant's ENU/FLU fcu.contracts.VehicleState; the wire is
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import select
 import signal
@@ -85,7 +86,9 @@ from fcu.platform.argtypes import (
 )
 from fcu.platform.scheduling import add_scheduling_options, apply_scheduling
 from sim_bridge.faults import FaultInjector, FaultSpec, FaultStats, add_fault_options
-from sim_bridge.plant import VEHICLE_BY_KEY, PlantParams, VehicleState, ground_contact, rk4_step
+from sim_bridge.model import PlantModel, VehicleSpec
+from sim_bridge.plant import VEHICLE_BY_KEY, PlantParams, VehicleState
+from sim_bridge.wind import WindSpec
 
 LOCKSTEP_MODE = "lockstep"
 REALTIME_MODE = "realtime"
@@ -116,6 +119,7 @@ class BridgeStats:
     resyncs: int = 0  # realtime: clock re-anchored after a long stall
     ignored: int = 0  # valid messages of other types, or actuators from a non-firmware address
     switches: int = 0  # firmware address changes after the first
+    wrong_outputs: int = 0  # armed frames whose outputs were not what the vehicle takes
 
 
 class Bridge:
@@ -127,6 +131,8 @@ class Bridge:
     ``substeps``: RK4 sub-steps per frame; ``resend_timeout`` [s wall]: lockstep resend period;
     ``quiet``: no notices on ``log``. ``faults``: link faults to inject (FaultSpec).
     ``stand``: hold the vehicle at its state until the firmware reports auto (a test stand).
+    ``vehicle``: the true vehicle's model (sim_bridge.model.VehicleSpec: rigid or rotors, body
+    drag; default the rigid body of ``params``); ``wind``: the wind (sim_bridge.wind).
 
     Drive it with :meth:`run` (until :meth:`stop`), or step by step in lockstep with
     :meth:`wait_for_firmware` and :meth:`step_lockstep`.
@@ -135,7 +141,8 @@ class Bridge:
     def __init__(self, params: PlantParams, initial: VehicleState, rate: float, mode: str,
                  link: UdpLink, *, substeps: int = 1, resend_timeout: float = 0.05,
                  quiet: bool = False, log: TextIO | None = None,
-                 faults: FaultSpec | None = None, stand: bool = False) -> None:
+                 faults: FaultSpec | None = None, stand: bool = False,
+                 vehicle: VehicleSpec | None = None, wind: WindSpec | None = None) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if not (math.isfinite(rate) and rate > 0.0):
@@ -163,6 +170,8 @@ class Bridge:
         self.dt: float = dt_us / 1e6  # physical step [s]
         self.rate: float = 1e6 / dt_us  # effective frame rate [Hz]
 
+        self.vehicle = vehicle if vehicle is not None else VehicleSpec(params=params)
+        self.model = PlantModel(self.vehicle, self.initial, wind, self.dt)
         self.state: VehicleState = self.initial  # ENU/FLU state of frame k
         self.k: int = 0  # current frame; its time_usec = k * dt_us
         self.reset_counter: int = 0
@@ -223,6 +232,8 @@ class Bridge:
             faults = (f" lost_tx={f.lost_tx} lost_rx={f.lost_rx} dup_tx={f.dup_tx} "
                       f"dup_rx={f.dup_rx} reordered_tx={f.reordered_tx} "
                       f"reordered_rx={f.reordered_rx} delayed={f.delayed}")
+        if self.vehicle.motors or s.wrong_outputs:
+            extra += f" wrong_outputs={s.wrong_outputs}"
         return (f"sim-bridge: stopped ({self.mode}, {self.rate:g} Hz): frames={s.frames} "
                 f"sim={self.sim_time:.6f} s resends={s.resends} stale={s.stale} bad={s.bad} "
                 f"mismatches={s.mismatches}{extra} ignored={s.ignored} "
@@ -391,9 +402,22 @@ class Bridge:
         return out.armed and (out.auto or not self.stand)
 
     def _integrate(self, out: ActuatorOutputs) -> None:
-        w = out.wrench
-        self.state = ground_contact(rk4_step(self.state, w.u, w.tau, self.params, self.dt,
-                                             self.substeps))
+        if bool(out.motors) != self.vehicle.motors:
+            self._wrong_outputs()
+        model = self.model
+        model.state = self.state
+        self.state = model.step(out, self.dt, self.substeps)
+
+    def _wrong_outputs(self) -> None:
+        """Armed outputs of the wrong kind: a wrench for rotors (they get no command) or motor
+        commands for the rigid body (no wrench): counted, said once."""
+        self.stats.wrong_outputs += 1
+        if self.stats.wrong_outputs == 1:
+            want, got = (("motor commands", "thrust and torque") if self.vehicle.motors
+                         else ("thrust and torque", "motor commands"))
+            self._notice(f"the firmware sends {got}, this {self.vehicle.model} vehicle takes "
+                         f"{want}: its parameters are not the scenario's (CA_OUT_MODE); the "
+                         "vehicle gets no thrust")
 
     # -- lockstep --------------------------------------------------------------------------
     def step_lockstep(self, max_wait: float | None = None) -> bool:
@@ -565,6 +589,7 @@ def _bridge(a: argparse.Namespace, sc, link: UdpLink) -> Bridge:
     """The bridge the options and the scenario describe (the options override the scenario)."""
     plant = PlantParams(m=a.mass if a.mass is not None else sc.plant.m, g=sc.plant.g,
                         J=tuple(a.inertia) if a.inertia is not None else sc.plant.J)
+    vehicle = dataclasses.replace(sc.vehicle, params=plant)
     initial = sc.initial
     if a.pos is not None:
         initial = initial._replace(x=a.pos[0], y=a.pos[1], z=a.pos[2])
@@ -572,7 +597,8 @@ def _bridge(a: argparse.Namespace, sc, link: UdpLink) -> Bridge:
     return Bridge(plant, initial, a.rate if a.rate is not None else sc.rate,
                   REALTIME_MODE if a.realtime else LOCKSTEP_MODE, link, substeps=a.substeps,
                   resend_timeout=a.resend_timeout, quiet=a.quiet, log=sys.stderr,
-                  faults=faults, stand=sc.stand if a.stand is None else a.stand)
+                  faults=faults, stand=sc.stand if a.stand is None else a.stand,
+                  vehicle=vehicle, wind=sc.wind)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -622,8 +648,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def _announce(bridge: Bridge, name: str, link: UdpLink) -> None:
     host, port = link.address
-    p, f = bridge.params, bridge.faults
-    bridge._notice(f"{name}: m={p.m:g} kg g={p.g:g} m/s^2 J={p.J}, {bridge.mode} at "
+    p, f, v = bridge.params, bridge.faults, bridge.vehicle
+    w = bridge.model.wind_spec
+    model = v.model + (f", c_d={v.drag}" if v.dragged else "") + (
+        f", wind {w.mean} m/s W20 {w.w20:g} m/s seed {w.seed}" if w is not None else "")
+    bridge._notice(f"{name}: {model}, m={p.m:g} kg g={p.g:g} m/s^2 J={p.J}, {bridge.mode} at "
                    f"{bridge.rate:g} Hz (dt {bridge.dt_us} us)"
                    f"{', on a stand until the maneuver starts' if bridge.stand else ''}; "
                    f"listening on {host}:{port}, waiting for the firmware's HEARTBEAT")

@@ -29,13 +29,37 @@ State = VehicleState
 GROUND_Z = 0.0  # [m] the ground plane z = 0 (ENU, up): the local origin is on the ground
 
 #: The true vehicle: the plant's own table (scenario keys ``vehicle.*``), never the firmware's
-#: (the firmware adapts the mass). Bounds keep a scenario physical.
+#: (the firmware adapts the mass). Bounds keep a scenario physical. The rotor model and the
+#: body drag are sim_bridge.rotors and sim_bridge.model; the wind is sim_bridge.wind.WIND.
 VEHICLE: tuple[ParamDef, ...] = (
     ParamDef("SIM_MASS", "kg", 2.0, 0.01, 1000.0, "vehicle.m", "mass m of the vehicle (2.1)"),
     ParamDef("SIM_G", "m/s^2", 9.8, 0.1, 100.0, "vehicle.g", "gravitational acceleration g"),
     ParamDef("SIM_JXX", "kg m^2", 0.005, 1e-6, 100.0, "vehicle.J.0", "roll inertia Jxx"),
     ParamDef("SIM_JYY", "kg m^2", 0.005, 1e-6, 100.0, "vehicle.J.1", "pitch inertia Jyy"),
     ParamDef("SIM_JZZ", "kg m^2", 0.005, 1e-6, 100.0, "vehicle.J.2", "yaw inertia Jzz"),
+    # the rotor plant (sim_bridge.rotors) and body drag (sim_bridge.model); the rigid (2.1)
+    # without drag reads none of these
+    ParamDef("SIM_MODEL", "enum", 0, 0, 1, "vehicle.model",
+             "0 rigid: the wrench acts directly (2.1); 1 rotors: four lagged rotors take "
+             "normalized motor commands", "i"),
+    ParamDef("SIM_ROT_XY", "m", 0.17, 0.01, 10.0, "vehicle.rotor_xy",
+             "x and y offset of each rotor of the quad-X from the centre of mass"),
+    ParamDef("SIM_K_ETA", "N/(rad/s)^2", 1.5e-5, 1e-10, 1.0, "vehicle.k_eta",
+             "rotor thrust coefficient: T = k_eta w^2"),
+    ParamDef("SIM_K_M", "N m/(rad/s)^2", 7.5e-7, 0.0, 1.0, "vehicle.k_m",
+             "rotor drag torque coefficient: Q = k_m w^2"),
+    ParamDef("SIM_TAU_M", "s", 0.05, 1e-4, 5.0, "vehicle.tau_m",
+             "motor time constant of the rotor speed's first-order lag"),
+    ParamDef("SIM_W_MIN", "rad/s", 0.0, 0.0, 1e5, "vehicle.rotor_speed_min",
+             "lowest rotor speed (a motor command of 0 gives at least this)"),
+    ParamDef("SIM_W_MAX", "rad/s", 1000.0, 1.0, 1e5, "vehicle.rotor_speed_max",
+             "highest rotor speed: a motor command c asks for c w_max"),
+    ParamDef("SIM_CDX", "N/(m/s)^2", 0.0, 0.0, 100.0, "vehicle.c_d.0",
+             "body drag coefficient along body x: D = -norm(a) c_d a of the airspeed a"),
+    ParamDef("SIM_CDY", "N/(m/s)^2", 0.0, 0.0, 100.0, "vehicle.c_d.1",
+             "body drag coefficient along body y"),
+    ParamDef("SIM_CDZ", "N/(m/s)^2", 0.0, 0.0, 100.0, "vehicle.c_d.2",
+             "body drag coefficient along body z"),
 )
 VEHICLE_BY_KEY = {p.key: p for p in VEHICLE}
 

@@ -7,7 +7,16 @@ file and raises ScenarioError naming the first bad field; nothing is run or writ
 
 Sections:
   [vehicle]    m [kg], g [m/s^2], J = [Jxx, Jyy, Jzz] [kg m^2]  (the plant; the firmware never
-               sees m)
+               sees m); model ("rigid": the paper's (2.1), the default | "rotors": four lagged
+               rotors taking motor commands) with rotor_xy [m], k_eta, k_m, tau_m [s],
+               rotor_speed_min, rotor_speed_max [rad/s]; c_d = [x, y, z] body drag
+               [N/(m/s)^2] (sim_bridge.plant.VEHICLE, sim_bridge.rotors, sim_bridge.model)
+  [wind]       mean = [e, n, u] [m/s] (the air's velocity, ENU), w20 [m/s] (Dryden
+               turbulence, MIL-F-8785C), altitude [m], seed (sim_bridge.wind); it acts
+               through the body drag, so it needs vehicle.c_d
+  [allocation] output ("wrench" | "motors"; "motors" with a "rotors" vehicle, which sets it),
+               thr_mdl_fac, rotors = [{px, py, km, ct}, ...] (PX4's CA_ROTORn_*, body FRD;
+               CA_ROTOR_COUNT is their number): the firmware's control allocation
   [initial]    r [m], v [m/s] (ENU), eta [rad] (ZYX Euler), omega [rad/s] (FLU body rates),
                stand (true: the vehicle is held at this state on a test stand until the
                maneuver starts, so t = 0 of every output is this state; default false: the
@@ -21,7 +30,10 @@ Sections:
   [mission]    speed speed_max blend end_ramp reach, and waypoints = [{x, y, z, speed}, ...]
                (ENU metres; speed [m/s], optional, from that waypoint on): fly a waypoint
                spline (uploaded with the mission protocol) instead of the [path] terms
-  [run]        duration [s], rate [Hz]
+  [run]        duration [s], rate [Hz], simulator ("sim-bridge": this project's plant, the
+               default | "rotorpy": RotorPy's PX4Multirotor over PX4's simulator API, see
+               sim_bridge.rotorpy_runner), end ("disarm": the maneuver ends disarmed, the
+               default | "land": MAV_CMD_NAV_LAND after the duration, ended by the touchdown)
 
 The vehicle's values are bounded by the plant's table (sim_bridge.plant.VEHICLE), the
 controller's by the parameter table; a mission holds at most MAX_MISSION_ITEMS items, as the
@@ -41,13 +53,18 @@ from pymavlink.dialects.v20 import common as M
 
 from fcu import params as ptable
 from fcu.mavlink.mission_item import MissionItem
+from fcu.modules.control_allocator import allocation_problem
 from fcu.modules.navigator.mission import MAX_MISSION_ITEMS, build_plan
 from fcu.modules.navigator.param_path import path_flyability, path_problem
 from fcu.platform.argtypes import RATE_HZ
+from sim_bridge.model import MODELS, VehicleSpec
 from sim_bridge.plant import GROUND_Z, VEHICLE, PlantParams, VehicleState, make_state
+from sim_bridge.wind import WIND, WindSpec
 
 TOP_KEYS = {"name", "description", "vehicle", "initial", "controller", "limits", "path", "speed",
-            "yaw", "landing", "mission", "run"}
+            "yaw", "landing", "mission", "run", "wind", "allocation"}
+SIMULATORS = ("sim-bridge", "rotorpy")
+ENDS = ("disarm", "land")
 
 
 class ScenarioError(ValueError):
@@ -75,6 +92,10 @@ class Scenario:
     #: waypoint mission: ((east, north, up) [m], speed from this waypoint on [m/s] or None)
     waypoints: tuple[tuple[tuple[float, float, float], float | None], ...] = ()
     stand: bool = False  # held at the initial state until the maneuver starts
+    vehicle: VehicleSpec = field(default_factory=VehicleSpec)  # the model, rotors, drag
+    wind: WindSpec | None = None
+    simulator: str = "sim-bridge"  # what flies it in SITL: this project's plant or RotorPy
+    end: str = "disarm"  # how a SITL flight ends after its duration: disarmed, or landed
 
     def mission_items(self) -> list[MissionItem]:
         """The mission as MAVLink items (see ``mission_items``)."""
@@ -201,10 +222,78 @@ class _Values:
                 self.put(key, x)
 
 
-def _plant(source: str, doc: dict) -> PlantParams:
+def _enum(vals: _Values, key: str, x: Any, names: tuple[str, ...] | dict[str, int]) -> None:
+    """A string-valued enum entry (vehicle.model, allocation.output) as its table code."""
+    codes = names if isinstance(names, dict) else {n: i for i, n in enumerate(names)}
+    if x not in codes:
+        raise ScenarioError(vals.source, key, f"must be one of {', '.join(map(repr, codes))}, "
+                            f"got {x!r}")
+    vals.values[vals.by_key[key].name] = float(codes[x])
+
+
+def _plant(source: str, doc: dict) -> VehicleSpec:
     vals = _Values(source, {p.key: p for p in VEHICLE})
-    vals.section(doc, "vehicle")
-    return PlantParams.from_values(vals.values)
+    t = dict(_table(source, doc, "vehicle", _section_keys("vehicle", VEHICLE)))
+    if "model" in t:
+        _enum(vals, "vehicle.model", t.pop("model"), MODELS)
+    vals.section({"vehicle": t}, "vehicle")
+    return VehicleSpec.from_values(vals.values)
+
+
+def _wind(source: str, doc: dict, vehicle: VehicleSpec) -> WindSpec | None:
+    if "wind" not in doc:
+        return None
+    vals = _Values(source, {p.key: p for p in WIND})
+    vals.section(doc, "wind")
+    wind = WindSpec.from_values(vals.values)
+    if wind.active and not vehicle.dragged:
+        raise ScenarioError(source, "wind", "the wind acts on the vehicle through its body drag: "
+                            "set vehicle.c_d (all zero now)")
+    return wind
+
+
+def _allocation(vals: _Values, doc: dict) -> None:
+    """The [allocation] section: output, thr_mdl_fac, and the rotors (their number is
+    CA_ROTOR_COUNT)."""
+    source = vals.source
+    t = _table(source, doc, "allocation", {"output", "thr_mdl_fac", "rotors"})
+    if "output" in t:
+        _enum(vals, "allocation.output", t["output"], ptable.OUTPUT_MODES)
+    if "thr_mdl_fac" in t:
+        vals.put("allocation.thr_mdl_fac", t["thr_mdl_fac"])
+    if "rotors" not in t:
+        return
+    rotors = t["rotors"]
+    if not isinstance(rotors, list) or not 4 <= len(rotors) <= ptable.MAX_ROTORS:
+        raise ScenarioError(source, "allocation.rotors", f"must be a list of 4 to "
+                            f"{ptable.MAX_ROTORS} tables {{px, py, km, ct}}")
+    vals.values["CA_ROTOR_COUNT"] = float(len(rotors))
+    for i, rotor in enumerate(rotors):
+        where = f"allocation.rotors[{i}]"
+        if not isinstance(rotor, dict):
+            raise ScenarioError(source, where, "must be a table {px, py, km, ct}")
+        _keys(source, where, rotor, ("px", "py", "km", "ct"))
+        for k, x in rotor.items():
+            vals.put(f"allocation.rotors.{i}.{k}", x, where=f"{where}.{k}")
+
+
+def _output(source: str, full: dict[str, float], vehicle: VehicleSpec, simulator: str,
+            doc: dict) -> None:
+    """The firmware's output matches the vehicle: motor commands for rotors (set here when
+    the file says nothing), the wrench for the rigid body of this project's plant."""
+    said = "output" in doc.get("allocation", {})
+    motors = ptable.OUTPUT_MODE_NAMES[int(full["CA_OUT_MODE"])] == "motors"
+    if vehicle.motors and not motors:
+        if said:
+            raise ScenarioError(source, "allocation.output", 'a "rotors" vehicle takes motor '
+                                'commands: output must be "motors"')
+        full["CA_OUT_MODE"] = float(ptable.OUTPUT_MODES["motors"])
+    elif motors and not vehicle.motors and simulator == "sim-bridge":
+        raise ScenarioError(source, "allocation.output", 'the "rigid" vehicle takes thrust and '
+                            'torque: output "motors" needs vehicle.model = "rotors"')
+    problem = allocation_problem(full)
+    if problem:
+        raise ScenarioError(source, "allocation.rotors", problem)
 
 
 def _initial(source: str, doc: dict) -> tuple[VehicleState, bool]:
@@ -341,14 +430,21 @@ def _mission(vals: _Values, doc: dict) -> tuple:
     return waypoints
 
 
-def _run(source: str, doc: dict) -> tuple[float, float]:
-    run = _table(source, doc, "run", {"duration", "rate"})
+def _run(source: str, doc: dict) -> tuple[float, float, str, str]:
+    run = _table(source, doc, "run", {"duration", "rate", "simulator", "end"})
     duration = _number(source, "run.duration", run.get("duration", 200.0), positive=True)
     rate = _number(source, "run.rate", run.get("rate", 500.0), positive=True)
     if not RATE_HZ[0] <= rate <= RATE_HZ[1]:
         raise ScenarioError(source, "run.rate", f"must be within [{RATE_HZ[0]:g}, "
                             f"{RATE_HZ[1]:g}] Hz, got {rate:g}")
-    return duration, rate
+    choice = []
+    for key, allowed in (("simulator", SIMULATORS), ("end", ENDS)):
+        x = run.get(key, allowed[0])
+        if x not in allowed:
+            raise ScenarioError(source, f"run.{key}", f"must be one of "
+                                f"{', '.join(map(repr, allowed))}, got {x!r}")
+        choice.append(x)
+    return duration, rate, choice[0], choice[1]
 
 
 def _text(source: str, doc: dict, key: str, default: str) -> str:
@@ -363,13 +459,15 @@ def parse_scenario(doc: dict, source: str) -> Scenario:
     _keys(source, "", doc, TOP_KEYS)
     name = _text(source, doc, "name", FsPath(source).stem)
     desc = _text(source, doc, "description", "")
-    plant = _plant(source, doc)
+    vehicle = _plant(source, doc)
+    wind = _wind(source, doc, vehicle)
     initial, stand = _initial(source, doc)
     vals = _Values(source, ptable.BY_KEY)
     for section in ("controller", "limits", "yaw", "landing"):
         vals.section(doc, section)
     _speed(vals, doc)
     _path(vals, doc)
+    _allocation(vals, doc)
     full = _full_table(vals)
     waypoints = _mission(vals, doc)
     full.update(vals.values)
@@ -377,7 +475,9 @@ def parse_scenario(doc: dict, source: str) -> Scenario:
         problem = path_flyability(full)
         if problem:
             raise ScenarioError(source, "path", problem)
-    duration, rate = _run(source, doc)
-    return Scenario(name=name, source=source, plant=plant, initial=initial, params=full,
-                    duration=duration, rate=rate, description=desc, waypoints=waypoints,
-                    stand=stand)
+    duration, rate, simulator, end = _run(source, doc)
+    _output(source, full, vehicle, simulator, doc)
+    return Scenario(name=name, source=source, plant=vehicle.params, initial=initial,
+                    params=full, duration=duration, rate=rate, description=desc,
+                    waypoints=waypoints, stand=stand, vehicle=vehicle, wind=wind,
+                    simulator=simulator, end=end)

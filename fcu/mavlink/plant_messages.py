@@ -20,10 +20,20 @@ Firmware -> plant: HIL_ACTUATOR_CONTROLS (id 93), one per received state in lock
     flags            bit 0 HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP (1) in lockstep mode
 
 Unlike PX4's normalized actuator values, controls carry physical units: the paper's plant (2.1)
-takes force and torque, not motor commands. The bridge integrates the plant while the firmware
-reports armed (the ground plane holds a vehicle without enough thrust); a scenario with a test
-stand (``[initial] stand = true``) is held at its initial state until the firmware also reports
-auto, so t = 0 of a maneuver starts from the scenario's initial state.
+takes force and torque, not motor commands. A rotor plant (a scenario's ``[vehicle] model =
+"rotors"``; the firmware's CA_OUT_MODE = 1, uploaded with such a scenario) takes motor
+commands instead, as PX4 sends them:
+
+    controls[0..n-1] normalized motor commands [0, 1] of the control allocation
+                     (fcu.control.allocation), rotor i in controls[i]; the rest 0
+    mode             MAV_MODE_FLAG_CUSTOM_MODE_ENABLED (1), as PX4 sets it in every
+                     HIL_ACTUATOR_CONTROLS, with ARMED and AUTO as above: the bit that tells a
+                     plant the controls are motor commands, not a wrench
+
+The bridge integrates the plant while the firmware reports armed (the ground plane holds a
+vehicle without enough thrust); a scenario with a test stand (``[initial] stand = true``) is
+held at its initial state until the firmware also reports auto, so t = 0 of a maneuver starts
+from the scenario's initial state.
 
 Every frame conversion goes through fcu.frames; inside, everything is ENU/FLU.
 
@@ -45,11 +55,13 @@ import struct
 from pymavlink.dialects.v20 import common as mavlink
 
 from fcu import frames
-from fcu.contracts import ActuatorOutputs, Measurement, VehicleState, Wrench
+from fcu.contracts import ZERO_WRENCH, ActuatorOutputs, Measurement, VehicleState, Wrench
 from fcu.mavlink.link import UdpLink
 
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # 128
 AUTO = mavlink.MAV_MODE_FLAG_AUTO_ENABLED  # 4
+MOTORS = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED  # 1: the controls are motor commands
+N_CONTROLS = 16  # HIL_ACTUATOR_CONTROLS.controls
 LOCKSTEP = 1  # HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 
 _ZERO21 = [float("nan")] + [0.0] * 20  # covariance unknown: first element NaN per the spec
@@ -164,13 +176,22 @@ def decode_odometry(link: UdpLink, data: bytes
         f[9], f[10], f[11], f[12], f[13])
 
 
-def actuator_message(out: ActuatorOutputs) -> mavlink.MAVLink_hil_actuator_controls_message:
-    """Encode the outputs (thrust u [N], FLU torque tau [N m], flags) as HIL_ACTUATOR_CONTROLS
-    (FRD)."""
+def _controls(out: ActuatorOutputs) -> tuple[list[float], int]:
+    """The 16 controls and the mode byte of the outputs: the motor commands (mode with MOTORS)
+    or the wrench (u [N], torque FRD [N m])."""
+    mode = (ARMED if out.armed else 0) | (AUTO if out.auto else 0)
+    if out.motors:
+        motors = list(out.motors[:N_CONTROLS])
+        return motors + [0.0] * (N_CONTROLS - len(motors)), mode | MOTORS
     w = out.wrench
     t1, t2, t3 = frames.flu_to_frd(w.tau)
-    controls = [w.u, t1, t2, t3] + [0.0] * 12
-    mode = (ARMED if out.armed else 0) | (AUTO if out.auto else 0)
+    return [w.u, t1, t2, t3, *_ZERO12], mode
+
+
+def actuator_message(out: ActuatorOutputs) -> mavlink.MAVLink_hil_actuator_controls_message:
+    """Encode the outputs (thrust u [N], FLU torque tau [N m], or the motor commands; flags) as
+    HIL_ACTUATOR_CONTROLS (FRD)."""
+    controls, mode = _controls(out)
     return mavlink.MAVLink_hil_actuator_controls_message(out.time_usec, controls, mode,
                                                          LOCKSTEP if out.lockstep else 0)
 
@@ -178,23 +199,35 @@ def actuator_message(out: ActuatorOutputs) -> mavlink.MAVLink_hil_actuator_contr
 def actuator_from_message(m: mavlink.MAVLink_hil_actuator_controls_message
                           ) -> ActuatorOutputs | None:
     """Decode HIL_ACTUATOR_CONTROLS into ActuatorOutputs; None if unusable (non-finite)."""
-    c = m.controls
-    return _outputs(m.time_usec, m.flags, c[0], c[1], c[2], c[3], m.mode)
+    return _outputs(m.time_usec, m.flags, m.controls, m.mode)
 
 
-def _outputs(time_usec: int, flags: int, u: float, t1: float, t2: float, t3: float,
+def _outputs(time_usec: int, flags: int, c: tuple[float, ...] | list[float],
              mode: int) -> ActuatorOutputs | None:
+    """Decoded outputs: with MOTORS in ``mode`` the 16 controls are motor commands (the wrench
+    is zero), else controls[0..3] are u [N] and the FRD torque [N m]; None if non-finite."""
     isfinite = math.isfinite
+    armed, auto, lockstep = bool(mode & ARMED), bool(mode & AUTO), bool(flags & LOCKSTEP)
+    if mode & MOTORS:
+        if not all(isfinite(x) for x in c):
+            return None
+        return ActuatorOutputs(time_usec, ZERO_WRENCH, armed, auto, lockstep, tuple(c))
+    u, t1, t2, t3 = c[0], c[1], c[2], c[3]
     if not (isfinite(u) and isfinite(t1) and isfinite(t2) and isfinite(t3)):
         return None
     return ActuatorOutputs(time_usec, Wrench(max(0.0, u), frames.frd_to_flu((t1, t2, t3))),
-                           bool(mode & ARMED), bool(mode & AUTO), bool(flags & LOCKSTEP))
+                           armed, auto, lockstep)
 
 
 def encode_actuators(link: UdpLink, out: ActuatorOutputs) -> bytes:
     """The frame ``link.pack(actuator_message(out))`` gives, without building the message."""
     if link.signing:
         return link.pack(actuator_message(out))
+    if out.motors:
+        controls, mode = _controls(out)
+        payload = _ACT_PACK.pack(out.time_usec, LOCKSTEP if out.lockstep else 0, *controls,
+                                 mode)
+        return link.pack_payload(ACTUATORS_ID, _ACT_CRC, payload)
     w = out.wrench
     t1, t2, t3 = frames.flu_to_frd(w.tau)
     mode = (ARMED if out.armed else 0) | (AUTO if out.auto else 0)
@@ -211,4 +244,4 @@ def decode_actuators(link: UdpLink, data: bytes) -> Reply | None:
     if payload is None:
         return None
     f = _ACT_PACK.unpack(payload)
-    return f[0], f[1], _outputs(f[0], f[1], f[2], f[3], f[4], f[5], f[18])
+    return f[0], f[1], _outputs(f[0], f[1], f[2:18], f[18])

@@ -24,9 +24,17 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 
 from fcu import params as ptable
-from fcu.contracts import ZERO_WRENCH, Measurement, Severity, VehicleStatus, Wrench
+from fcu.contracts import (
+    ZERO_WRENCH,
+    ActuatorOutputs,
+    Measurement,
+    Severity,
+    VehicleStatus,
+    Wrench,
+)
 from fcu.control import ControllerConfig, ControllerState, Evaluation
 from fcu.modules.commander import Commander
+from fcu.modules.control_allocator import ControlAllocator
 from fcu.modules.controller import Controller
 from fcu.modules.navigator import Navigator
 from fcu.modules.navigator.mission import MissionPlan
@@ -35,7 +43,7 @@ Row = tuple[float, ...]
 Notify = Callable[..., None]  # notify(text, severity=Severity.WARNING)
 GCS_LOSS_ACTIONS = ("continue", "hold", "land")
 #: Parameters the flying maneuver is built from: they cannot change while it runs.
-LOCKED_IN_FLIGHT = ("PTH_", "SPD_", "MIS_", "MAN_RHO0", "MAN_KHAT0")
+LOCKED_IN_FLIGHT = ("PTH_", "SPD_", "MIS_", "MAN_RHO0", "MAN_KHAT0", "CA_", "THR_MDL_FAC")
 #: Guards checked against the flight when they change while it runs (in_flight_problem).
 FLIGHT_GUARDS = frozenset({"LIM_THR_MAX", "LIM_THR_MIN", "LIM_KHAT_MIN", "LIM_KHAT_MAX",
                            "LIM_TILT", "LIM_FZ_MIN", "MAN_G"})
@@ -53,6 +61,7 @@ class FirmwareCore:
         self.commander = Commander()
         self.navigator = Navigator(self.values)
         self.controller = Controller(self.values)
+        self.allocator = ControlAllocator(self.values)
         self.expected_dt_us = int(round(1e6 / rate_hz))
         self.log_row = log_row
         self.notify: Notify = notify or (lambda text, severity=Severity.WARNING: None)
@@ -114,6 +123,22 @@ class FirmwareCore:
             return 0.0
         return (self.last_usec - self.t0_usec) / 1e6
 
+    def saturations(self) -> dict[str, int]:
+        """Steps on which each guard of the law (fcu.modules.controller.SAT_NAMES) and each
+        axis of the control allocation (fcu.modules.control_allocator.SAT_NAMES) saturated."""
+        return {**self.controller.c.saturations, **self.allocator.c.saturations}
+
+    def outputs(self, time_usec: int, wrench: Wrench, lockstep: bool,
+                motors: bool) -> ActuatorOutputs:
+        """The outputs for the plant of the frame ``time_usec`` [us]: the wrench and the flags,
+        and with ``motors`` the normalized motor commands the control allocation gives for it
+        (every motor stopped while disarmed)."""
+        commands: tuple[float, ...] = ()
+        if motors:
+            a = self.allocator
+            commands = a.commands(wrench) if self.armed else a.idle()
+        return ActuatorOutputs(time_usec, wrench, self.armed, self.running, lockstep, commands)
+
     def status(self) -> VehicleStatus:
         m = self.meas
         return self.commander.status(None if m is None else m.r[2], self.values["LND_ALT"])
@@ -124,6 +149,7 @@ class FirmwareCore:
         self.values = dict(values)
         self.navigator.set_params(self.values)
         self.controller.configure(self.values)
+        self.allocator.configure(self.values)
 
     def param_locked(self, name: str) -> str | None:
         """Why parameter ``name`` cannot change now, or None."""

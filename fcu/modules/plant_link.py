@@ -95,6 +95,7 @@ class PlantLink(Protocol):
 
     clock: FrameClock
     lockstep: bool
+    motors: bool  # the plant always takes motor commands (else: as CA_OUT_MODE says)
     seen: float  # [s monotonic] when the last state arrived (-inf: never)
     newest: tuple[int, Measurement] | None  # real time: the newest state
 
@@ -124,6 +125,7 @@ class NativePlantLink:
                  on_reset: Callable[[], None]) -> None:
         self.link = link
         self.lockstep = lockstep
+        self.motors = False  # motor commands only when CA_OUT_MODE says so
         self.clock = FrameClock(expected_dt_us)
         self.step = step
         self.on_reset = on_reset

@@ -1,21 +1,23 @@
 """The closed loop in one process: the firmware core against the plant, no network.
 
 This is what ``gcs simulate`` runs. It drives fcu.modules.core.FirmwareCore exactly as the fcu
-process
-does in lockstep, frame by frame, with the plant's clock in integer microseconds: frame k has
-time_usec = k * dt_us, dt_us = round(1e6 / rate). The controller evaluates at each frame and
-its (u, tau) are held while the plant advances to the next one. The only difference from a
-lockstep SITL flight is the wire: here the firmware sees the plant's float64 state, over MAVLink
-it sees float32 fields.
+process does in lockstep (with its control allocation when the vehicle takes motor commands),
+against the scenario's true vehicle (sim_bridge.model: rigid or rotors, drag, wind), frame by
+frame, with the plant's clock in integer microseconds: frame k has time_usec = k * dt_us,
+dt_us = round(1e6 / rate). The controller evaluates at each frame and its outputs are held
+while the plant advances to the next one. The only difference from a lockstep SITL flight is
+the wire: here the firmware sees the plant's float64 state, over MAVLink it sees float32
+fields.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
+from fcu.modules.control_allocator import motor_output
 from fcu.modules.core import FirmwareCore
 from fcu.modules.navigator.mission import build_plan
-from sim_bridge.plant import ground_contact, rk4_step
+from sim_bridge.model import PlantModel
 from sim_bridge.scenario import Scenario
 
 Row = tuple[float, ...]
@@ -39,16 +41,17 @@ def run_closed_loop(sc: Scenario, duration: float, rate: float, substeps: int = 
     dt_us = int(round(1e6 / rate))
     dt = dt_us / 1e6
     n = int(round(duration * 1e6 / dt_us))
-    s = sc.initial
+    plant = PlantModel(sc.vehicle, sc.initial, sc.wind, dt)
+    motors = motor_output(core.values)
     every = max(1, n // 200)
     for k in range(n + 1):
-        w = core.step(k * dt_us, s.measurement())
+        w = core.step(k * dt_us, plant.state.measurement())
         sat_all |= core.ev.sat
         if not core.running:  # the failsafe stopped the maneuver (non-finite output)
             break
         if k == n:
             break
-        s = ground_contact(rk4_step(s, w.u, w.tau, sc.plant, dt, substeps))
+        plant.step(core.outputs(k * dt_us, w, True, motors), dt, substeps)
         if progress is not None and k % every == 0:
             progress(k, n)
     if progress is not None:

@@ -17,7 +17,7 @@ PACKAGES = ("fcu", "sim_bridge", "groundstation")
 #: lowest first; a module belongs to the first layer with a prefix of its dotted name
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("pure", ("fcu.contracts", "fcu.frames", "fcu.params", "fcu.control", "fcu.reference",
-              "sim_bridge.plant")),
+              "sim_bridge.plant", "sim_bridge.rotors", "sim_bridge.wind", "sim_bridge.model")),
     ("infrastructure", ("fcu.mavlink", "fcu.platform")),
     ("firmware modules", ("fcu.modules", "sim_bridge.faults")),
     ("schema, analysis, client", ("sim_bridge.scenario", "groundstation.analysis",

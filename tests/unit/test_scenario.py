@@ -70,7 +70,40 @@ def test_vanishing_tangent_reason(tmp_path, paper_toml):
 
 
 def test_docs_parameter_table_is_current():
+    from sim_bridge.plant import VEHICLE
+    from sim_bridge.wind import WIND
     from tests.harness.stack import ROOT
 
     text = (ROOT / "docs" / "parameters.md").read_text()
     assert ptable.markdown_table() in text, "regenerate docs/parameters.md: gcs params --markdown"
+    assert ptable.markdown_table(VEHICLE + WIND) in text, \
+        "regenerate docs/parameters.md: gcs params --markdown --plant"
+
+
+def test_a_rotors_vehicle_sets_motor_output_and_refuses_the_wrench(tmp_path, paper_toml):
+    rotors = paper_toml.replace("m = 2.0", 'm = 2.0\nmodel = "rotors"\nc_d = [0.01, 0.01, 0.02]',
+                                1)
+    sc = load_scenario(str(write_scenario(tmp_path, rotors)))
+    assert sc.vehicle.motors and sc.params["CA_OUT_MODE"] == ptable.OUTPUT_MODES["motors"]
+    assert sc.vehicle.drag == (0.01, 0.01, 0.02)
+    wrench = rotors.replace("[run]", '[allocation]\noutput = "wrench"\n\n[run]')
+    with pytest.raises(ScenarioError) as ei:
+        load_scenario(str(write_scenario(tmp_path, wrench)))
+    assert ei.value.field == "allocation.output"
+    windy = rotors.replace("[run]", "[wind]\nmean = [3.0, 0.0, 0.0]\nw20 = 3.0\nseed = 7\n\n"
+                                    "[run]")
+    sc = load_scenario(str(write_scenario(tmp_path, windy)))
+    assert (sc.wind.mean, sc.wind.w20, sc.wind.seed) == ((3.0, 0.0, 0.0), 3.0, 7)
+
+
+def test_allocation_rotors_set_the_ca_table(tmp_path, paper_toml):
+    hexa = [(0.2, 0.1, 0.05), (-0.2, -0.1, 0.05), (0.0, -0.25, -0.05), (0.0, 0.25, -0.05),
+            (-0.2, 0.1, 0.05), (0.2, -0.1, -0.05)]
+    rows = ", ".join(f"{{ px = {x}, py = {y}, km = {k}, ct = 8.0 }}" for x, y, k in hexa)
+    text = paper_toml.replace("[run]", f"[allocation]\nthr_mdl_fac = 0.3\nrotors = [{rows}]"
+                                       "\n\n[run]")
+    sc = load_scenario(str(write_scenario(tmp_path, text)))
+    p = sc.params
+    assert p["CA_ROTOR_COUNT"] == 6 and p["THR_MDL_FAC"] == 0.3 and p["CA_OUT_MODE"] == 0
+    assert (p["CA_ROTOR5_PX"], p["CA_ROTOR5_PY"], p["CA_ROTOR5_KM"], p["CA_ROTOR5_CT"]) == (
+        0.2, -0.1, -0.05, 8.0)

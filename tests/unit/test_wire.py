@@ -172,3 +172,33 @@ def test_signing_links_take_the_full_path():
         assert msg.time_usec == 9 and msg.controls[0] == 2.0
     finally:
         close(a, b)
+
+
+@settings(max_examples=200, deadline=None)
+@given(t=usec, motors=st.lists(st.floats(0.0, 1.0, width=32), min_size=1, max_size=16),
+       armed=st.booleans(), auto=st.booleans(), lockstep=st.booleans())
+def test_motor_commands_bytes_and_values_equal_pymavlink(t, motors, armed, auto, lockstep):
+    """Motor commands travel as PX4 sends them: controls[0..n-1], the rest 0, and
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED in mode; a wrench never sets that bit."""
+    lean, ref = pair()
+    try:
+        out = ActuatorOutputs(t, Wrench(0.0, (0.0, 0.0, 0.0)), armed, auto, lockstep,
+                              tuple(motors))
+        data = wire.encode_actuators(lean, out)
+        msg = wire.actuator_message(out)
+        assert data == ref.pack(msg)
+        assert msg.mode & wire.MOTORS and list(msg.controls[len(motors):]) == [0.0] * (
+            16 - len(motors))
+        time_usec, flags, got = wire.decode_actuators(ref, data)
+        assert got == wire.actuator_from_message(ref.decode_datagram(data)[0])
+        assert got.motors[:len(motors)] == tuple(motors) and (got.armed, got.auto) == (
+            armed, auto)
+        assert got.wrench == Wrench(0.0, (0.0, 0.0, 0.0))
+        wrench = wire.actuator_message(outputs(t, 5.0, (0.1, 0.2, 0.3), armed, auto, lockstep))
+        assert not wrench.mode & wire.MOTORS
+        bad = list(msg.controls)
+        bad[-1] = float("nan")
+        nan = mavlink.MAVLink_hil_actuator_controls_message(t, bad, msg.mode, msg.flags)
+        assert wire.actuator_from_message(nan) is None  # a non-finite command: unusable
+    finally:
+        close(lean, ref)
