@@ -3,14 +3,18 @@
 (fcu.modules.plant_link), the ground-station links and servers (fcu.modules.gcs: commands,
 streams, parameters, missions) and the onboard logger (fcu.modules.logger).
 
-    fcu [--mode lockstep|realtime] [--rate HZ] [--plant HOST:PORT] [--bind ADDR]
+    fcu [--mode lockstep|realtime] [--rate HZ] [--plant HOST:PORT] [--plant-api native|px4]
+        [--bind ADDR]
         [--gcs-port 14550] [--api-port 14540] [--sysid 1] [--params FILE] [--log-dir DIR]
         [--plant-timeout S] [--gcs-timeout S] [--gcs-loss-action continue|hold|land]
         [--signing-key FILE]
 
-Links (all UDP, MAVLink 2, common dialect):
-  plant   sends HEARTBEAT (1 Hz wall) to the bridge at --plant; receives ODOMETRY, answers each
-          with one HIL_ACTUATOR_CONTROLS (lockstep) or sends one per tick (real-time).
+Links (MAVLink 2, common dialect):
+  plant   --plant-api native (UDP): sends HEARTBEAT (1 Hz wall) to the bridge at --plant;
+          receives ODOMETRY, answers each with one HIL_ACTUATOR_CONTROLS (lockstep) or sends one
+          per tick (real-time). --plant-api px4 (TCP, lockstep): PX4's simulator API to the
+          simulator listening at --plant (fcu.modules.plant_link_px4): HIL_SENSOR and
+          HIL_STATE_QUATERNION in, HIL_ACTUATOR_CONTROLS with motor commands out.
   gcs/api bound to --gcs-port and --api-port, each answering whoever talks to it: HEARTBEAT
           1 Hz, telemetry streams (fcu.modules.gcs.streams), the parameter protocol
           (fcu.modules.gcs.param_server),
@@ -62,7 +66,8 @@ from fcu.modules.gcs.param_server import ParamServer
 from fcu.modules.logger import Logger
 from fcu.modules.navigator.param_path import table_problem
 from fcu.modules.options import PLANT_TIMEOUT_S, add_failsafe_options
-from fcu.modules.plant_link import NativePlantLink
+from fcu.modules.plant_link import NativePlantLink, PlantLink
+from fcu.modules.plant_link_px4 import Px4PlantLink
 from fcu.platform.argtypes import (
     OneLineParser,
     bounded,
@@ -126,7 +131,7 @@ class Firmware:
                  params_file: Path | None = None, log_dir: Path | None = None,
                  plant_timeout: float = PLANT_TIMEOUT_S, gcs_timeout: float = 0.0,
                  gcs_loss_action: str = "hold", signing_key: bytes | None = None,
-                 uid: int | None = None) -> None:
+                 uid: int | None = None, plant_api: str = "native") -> None:
         self.mode = mode
         self.lockstep = mode == "lockstep"
         self.rate = rate
@@ -152,14 +157,24 @@ class Firmware:
                                   on_heard=self._gcs_heard)
         self.params_file = params_file
         self._boot()
-        self.plant = NativePlantLink(UdpLink(bind=(bind, 0), remote=plant, sysid=sysid,
-                                             compid=1),
-                                     self.lockstep, self.core.expected_dt_us,
-                                     step=self._plant_step, on_reset=self._plant_reset)
+        self.plant: PlantLink
+        if plant_api == "px4":
+            if not self.lockstep:
+                raise ValueError("--plant-api px4 runs in lockstep only: the simulator's "
+                                 "HIL_SENSOR time is the firmware's clock")
+            self.plant = Px4PlantLink(plant, sysid, self.core.expected_dt_us,
+                                      step=self._plant_step, hold=self._plant_hold,
+                                      on_reset=self._plant_reset, heartbeat=self.heartbeat)
+        else:
+            self.plant = NativePlantLink(UdpLink(bind=(bind, 0), remote=plant, sysid=sysid,
+                                                 compid=1),
+                                         self.lockstep, self.core.expected_dt_us,
+                                         step=self._plant_step, on_reset=self._plant_reset)
         self.missions = Missions(sysid, lambda: self.core, send=self.gcs.send_to,
                                  broadcast=self.gcs.broadcast, statustext=self.statustext)
         self.commands = CommandDispatcher(sysid, self)
-        self._socks = [self.plant.fileno(), *self.gcs.socks()]
+        self._gcs_socks = list(self.gcs.socks())
+        self._socks = [self.plant.fileno(), *self._gcs_socks]
 
     def _boot(self) -> None:
         """Read the parameter store and build the core: at start-up and on reboot."""
@@ -320,6 +335,11 @@ class Firmware:
         native link when CA_OUT_MODE = 1 (fcu.modules.control_allocator)."""
         return self.plant.motors or motor_output(self.core.values)
 
+    def _plant_hold(self, time_usec: int) -> ActuatorOutputs:
+        """A frame that cannot be stepped (no usable state): the last outputs held."""
+        core = self.core
+        return core.outputs(time_usec, core.reply, True, self.motor_output())
+
     def _plant_reset(self) -> None:
         self.core.plant_reset()
 
@@ -401,14 +421,18 @@ class Firmware:
         """Wait up to ``timeout`` [s] for datagrams and handle them: the plant's first, then
         the ground stations' (decoded until ``deadline`` [s monotonic], the next real-time
         tick; shed after it)."""
+        fd = self.plant.fileno()
+        if fd != self._socks[0]:  # a TCP plant link connected, or lost its connection
+            self._socks = [fd, *self._gcs_socks] if fd >= 0 else [-1, *self._gcs_socks]
         try:
-            ready, _, _ = select.select(self._socks, [], [], max(0.0, timeout))
+            ready, _, _ = select.select(self._socks if fd >= 0 else self._gcs_socks, [], [],
+                                        max(0.0, timeout))
         except InterruptedError:
             return
         if not ready:
             return
         t0 = time.monotonic()
-        if self._socks[0] in ready and self.plant.receive(t0):
+        if fd >= 0 and fd in ready and self.plant.receive(t0):
             if self.lockstep:
                 self._after_step()
             elif self.core.commander.failsafe:
@@ -427,6 +451,10 @@ class Firmware:
     def _services(self, now: float, next_hk: float) -> float:
         """Wall-clock work of both loops: 1 Hz housekeeping, parameter and mission protocol
         timers. Returns the next housekeeping time."""
+        self.plant.service(now)
+        for text in self.plant.notices:
+            self.statustext(text, Severity.INFO)
+        self.plant.notices.clear()
         if now >= next_hk:
             self.housekeeping(now)
             next_hk = now + 1.0
@@ -498,6 +526,9 @@ class Firmware:
                 parts.append(f"stalls {self.loop.stalls}")
         if self.signing:
             parts.append(self.gcs.signing_summary())
+        extra = self.plant.summary()
+        if extra:
+            parts.append(extra)
         return "; ".join(parts)
 
     def close(self) -> None:
@@ -513,7 +544,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--rate", type=rate_hz(), default=500.0, help="control rate [Hz]")
     ap.add_argument("--plant", type=hostport, default=("127.0.0.1", 4560),
-                    help="the sim-bridge's HOST:PORT")
+                    help="the plant's HOST:PORT: the sim-bridge (UDP), or with --plant-api px4 "
+                         "the simulator's TCP port")
+    ap.add_argument("--plant-api", choices=("native", "px4"), default="native",
+                    help="native: this project's plant link (ODOMETRY in, HIL_ACTUATOR_CONTROLS "
+                         "out, UDP); px4: PX4's simulator API (HIL_SENSOR and "
+                         "HIL_STATE_QUATERNION in, motor commands out, TCP; lockstep)")
     ap.add_argument("--bind", default="127.0.0.1", help="address every port binds to")
     ap.add_argument("--gcs-port", type=udp_port("--gcs-port"), default=14550)
     ap.add_argument("--api-port", type=udp_port("--api-port"), default=14540)
@@ -563,9 +599,12 @@ def main(argv: list[str] | None = None) -> int:
         fw = Firmware(args.mode, args.rate, args.plant, args.bind, (args.gcs_port, args.api_port),
                       args.sysid, params_file, args.log_dir, plant_timeout=args.plant_timeout,
                       gcs_timeout=args.gcs_timeout, gcs_loss_action=args.gcs_loss_action,
-                      signing_key=key, uid=args.uid)
+                      signing_key=key, uid=args.uid, plant_api=args.plant_api)
     except OSError as e:
         print(f"fcu: error: cannot open a port: {e}", file=sys.stderr)
+        return 2
+    except ValueError as e:
+        print(f"fcu: error: argument --plant-api: {e}", file=sys.stderr)
         return 2
 
     fw.spin = args.spin_us / 1e6

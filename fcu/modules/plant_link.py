@@ -13,7 +13,8 @@ written once here:
   new flags would make the plant integrate that frame with the old output, docs/faults.md).
 
 ``NativePlantLink`` is this project's own plant protocol over UDP (fcu.mavlink.plant_messages):
-ODOMETRY in, HIL_ACTUATOR_CONTROLS out. In lockstep each new frame is stepped at once
+ODOMETRY in, HIL_ACTUATOR_CONTROLS out. ``Px4PlantLink`` (fcu.modules.plant_link_px4) is PX4's
+simulator API over TCP. In lockstep each new frame is stepped at once
 (``step(time_usec, measurement) -> ActuatorOutputs``) and answered; in real time the newest state
 is kept (``newest``) for the firmware's fixed-rate tick, which sends its outputs with ``send``.
 A restart of the plant calls ``on_reset`` in both modes.
@@ -116,6 +117,16 @@ class PlantLink(Protocol):
 
     def close(self) -> None: ...
 
+    notices: list[str]  # what the link has to say (the firmware reports and clears them)
+
+    def service(self, now: float) -> None:
+        """Wall-clock chores of the link (a connection to make), every loop turn."""
+        ...
+
+    def summary(self) -> str:
+        """The link's own counts for the exit line ("" if none)."""
+        ...
+
 
 class NativePlantLink:
     """ODOMETRY in, HIL_ACTUATOR_CONTROLS out, over UDP to the bridge at ``link.remote``."""
@@ -132,10 +143,17 @@ class NativePlantLink:
         self.seen = -math.inf
         self.newest: tuple[int, Measurement] | None = None
         self._answer = b""  # lockstep: the datagram the newest frame was answered with
+        self.notices: list[str] = []
 
     @property
     def stats(self) -> LinkStats:
         return self.link.stats
+
+    def service(self, now: float) -> None:
+        """Nothing to do: UDP has no connection."""
+
+    def summary(self) -> str:
+        return ""
 
     def fileno(self) -> int:
         return self.link.fileno()
