@@ -47,9 +47,10 @@ class Ports:
                 ("--api-port", self.api)]
 
 
-def port_in_use(port: int, host: str = "127.0.0.1") -> str | None:
-    """Why UDP ``host:port`` cannot be bound now (another process holds it), or None."""
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+def port_in_use(port: int, host: str = "127.0.0.1", tcp: bool = False) -> str | None:
+    """Why UDP (or TCP) ``host:port`` cannot be bound now (another process holds it), or
+    None."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM if tcp else socket.SOCK_DGRAM)
     try:
         s.bind((host, port))
     except OSError as e:
@@ -59,12 +60,13 @@ def port_in_use(port: int, host: str = "127.0.0.1") -> str | None:
     return None
 
 
-def busy_port(ports: list[Ports]) -> str | None:
+def busy_port(ports: list[Ports], plant_tcp: bool = False) -> str | None:
     """The first port of these vehicles that is taken, as one line naming its option, or
-    None: a launcher checks every port before it starts anything."""
+    None: a launcher checks every port before it starts anything (``plant_tcp``: the plant
+    listens on TCP, PX4's simulator API)."""
     for i, p in enumerate(ports):
         for option, port in p.bound():
-            reason = port_in_use(port)
+            reason = port_in_use(port, tcp=plant_tcp and option == "--plant-port")
             if reason:
                 who = f" (vehicle {i + 1})" if len(ports) > 1 else ""
                 return (f"{option} {port}{who} is in use ({reason}): another vehicle or "

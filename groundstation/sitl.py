@@ -9,6 +9,12 @@ firmware's maneuver clock passes the duration; disarm; stop both processes; then
 outputs as ``gcs simulate`` from the firmware's onboard log (every control step, exactly what
 the firmware computed), truncated at t = duration.
 
+A scenario with ``[run] simulator = "rotorpy"`` flies in RotorPy instead of sim-bridge: the plant
+process is sim_bridge.rotorpy_runner (RotorPy's PX4Multirotor, DIR/rotorpy.log, its own state in
+DIR/rotorpy_state.csv) and the firmware runs ``--plant-api px4`` (PX4's simulator API over TCP,
+lockstep, unpinned). ``[run] end = "land"`` lands (MAV_CMD_NAV_LAND) after the duration instead
+of disarming in the air, and the outputs keep the landing.
+
 Faults and failsafes (docs/faults.md): ``StackOptions`` carries the bridge's link-fault options
 (--loss, --dup, --reorder, --delay MS, --fault-seed, --resend-timeout) and the firmware's
 --plant-timeout, --gcs-timeout, --gcs-loss-action to the processes; only values that differ
@@ -66,6 +72,8 @@ from sim_bridge.scenario import Scenario, load_scenario
 
 MSG_DEBUG_FLOAT_ARRAY = 350
 START_RETRY_S = 10.0  # a start refused (plant not yet heard) is retried this long
+LAND_TIMEOUT_S = 120.0  # [s wall] a landing ends in a touchdown within this
+ROTORPY_STATE = "rotorpy_state.csv"  # RotorPy's own state of every step (a rotorpy flight)
 
 
 @dataclass
@@ -96,21 +104,35 @@ class Stack:
         self.children: list[Child] = []
         self.client: VehicleClient | None = None
 
-    def start(self, tlog: Any) -> VehicleClient:
+    def _start_plant(self, opts: StackOptions, pin: list[str]) -> None:
+        """The plant process: this project's sim-bridge, or RotorPy's PX4Multirotor through
+        sim_bridge.rotorpy_runner (PX4's simulator API; its state logged to
+        DIR/rotorpy_state.csv)."""
         f = self.f
-        opts = f.options if f.options is not None else StackOptions()
-        pin = [] if f.cpu is None else ["--cpu", str(f.cpu)]
+        if f.sc.simulator == "rotorpy":
+            runner = ["-m", "sim_bridge.rotorpy_runner", f.spec, "--port", str(f.ports.plant),
+                      "--rate", f"{f.rate:g}", "--state-log", str(f.out / ROTORPY_STATE)]
+            self.children.append(spawn("rotorpy-runner", runner, f.out / "rotorpy.log"))
+            return
         bridge = ["-m", "sim_bridge.bridge", f.spec, "--port", str(f.ports.plant), "--rate",
                   f"{f.rate:g}", "--quiet"] + (["--realtime"] if f.realtime else [])
         if f.sysid != 1:
             bridge += ["--sysid", str(f.sysid)]
         self.children.append(spawn("sim-bridge", bridge + opts.bridge_args() + pin,
                                    f.out / "sim-bridge.log"))
+
+    def start(self, tlog: Any) -> VehicleClient:
+        f = self.f
+        opts = f.options if f.options is not None else StackOptions()
+        pin = [] if f.cpu is None else ["--cpu", str(f.cpu)]
+        self._start_plant(opts, pin)
         fcu = ["-m", "fcu.app", "--mode", self.mode, "--rate", f"{f.rate:g}", "--plant",
                f"127.0.0.1:{f.ports.plant}", "--gcs-port", str(f.ports.gcs), "--api-port",
                str(f.ports.api), "--sysid", str(f.sysid), "--params",
                str(self.work / "params.params"), "--log-dir", str(self.work / "logs"),
                "--uid", str(f.uid), *pin]
+        if f.sc.simulator == "rotorpy":
+            fcu += ["--plant-api", "px4"]
         fcu += opts.fcu_args()
         if f.signing_key_file is not None:
             fcu += ["--signing-key", str(Path(f.signing_key_file).resolve())]
@@ -154,22 +176,42 @@ class Stack:
         if not logs:
             raise RuntimeError("the firmware wrote no onboard log")
         rows, meta = read_log(logs[-1])
+        if self.f.sc.end == "land":  # the landing after the duration is part of the flight
+            return rows, meta
         return [r for r in rows if r[0] <= self.f.duration + 1e-9], meta
 
 
 def _start_maneuver(stack: Stack, client: VehicleClient) -> None:
-    """Arm, then start (retried while the firmware has not heard the plant yet)."""
+    """Arm, then start (retried while the firmware has not heard the plant yet: RotorPy takes
+    seconds to import before it listens)."""
     stack.alive()
     if client.arm() != 0:
         raise ClientError("arming refused: " + _last(client))
     t_start = time.monotonic()
+    retry = START_RETRY_S * (3 if stack.f.sc.simulator == "rotorpy" else 1)
     while True:
         stack.alive()
         if client.start() == 0:
             return
-        if time.monotonic() - t_start > START_RETRY_S:
+        if time.monotonic() - t_start > retry:
             raise ClientError("start refused: " + _last(client))
         time.sleep(0.05)
+
+
+def _land(stack: Stack, client: VehicleClient) -> float:
+    """MAV_CMD_NAV_LAND, then wait for the touchdown (the firmware disarms); returns the wall
+    time it took [s]."""
+    t0 = time.monotonic()
+    if client.command(M.MAV_CMD_NAV_LAND) != 0:
+        raise ClientError("land refused: " + _last(client))
+    while True:
+        stack.alive()
+        for m in client.recv(0.05):
+            if (m.get_type() == "HEARTBEAT" and m.get_srcSystem() == stack.f.sysid
+                    and not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED):
+                return time.monotonic() - t0
+        if time.monotonic() - t0 > LAND_TIMEOUT_S:
+            raise RuntimeError(f"no touchdown within {LAND_TIMEOUT_S:g} s of the landing")
 
 
 def _follow(stack: Stack, client: VehicleClient, duration: float, progress: Any) -> float:
@@ -213,7 +255,9 @@ def fly(f: Flight, progress: Any = None, cancel: threading.Event | None = None) 
             client.set_message_interval(MSG_DEBUG_FLOAT_ARRAY, 20000)
             _start_maneuver(stack, client)
             wall = _follow(stack, client, f.duration, progress)
-            if client.disarm() != 0:
+            if f.sc.end == "land":
+                wall += _land(stack, client)
+            elif client.disarm() != 0:
                 raise ClientError("disarm refused: " + _last(client))
             stack.alive()
             stop_children(stack.children)
@@ -221,6 +265,7 @@ def fly(f: Flight, progress: Any = None, cancel: threading.Event | None = None) 
             return {"rows": rows, "wall": wall, "changed": res.changed, "meta": meta,
                     "statustexts": list(client.statustexts),
                     "bridge_exit": _exit_line(f.out / "sim-bridge.log", "sim-bridge: stopped"),
+                    "plant_exit": _exit_line(f.out / "rotorpy.log", "rotorpy-runner: stopped"),
                     "fcu_exit": _exit_line(f.out / "fcu.log", f"fcu: {stack.mode} exit:")}
         finally:
             stack.stop()
@@ -293,13 +338,23 @@ def _report(f: Flight, res: dict, transient: float, total: float, several: bool)
                            {"scenario": f.sc.name, "mode": "realtime" if f.realtime
                             else "lockstep", "rate_hz": f.rate, "duration_s": f.duration,
                             "wall_s": res["wall"], "wall_total_s": total, "sysid": f.sysid,
-                            "ports": vars(f.ports), "params_uploaded": res["changed"]})
+                            "ports": vars(f.ports), "params_uploaded": res["changed"],
+                            "simulator": f.sc.simulator},
+                           until=f.duration if f.sc.end == "land" else None)
     if several:
         print(f"== vehicle {f.sysid} (gcs port {f.ports.gcs}, api port {f.ports.api}, plant "
               f"port {f.ports.plant})")
-    print_summary(s, res["wall"], f.out, extra_files=", flight.tlog, fcu.log, sim-bridge.log")
+    plant_files = (f", rotorpy.log, {ROTORPY_STATE}" if f.sc.simulator == "rotorpy"
+                   else ", sim-bridge.log")
+    print_summary(s, res["wall"], f.out, extra_files=", flight.tlog, fcu.log" + plant_files)
+    flown = res["rows"][-1][0] if res["rows"] else f.duration
     print(f"sitl: uploaded {res['changed']} parameters; real-time factor of the flight "
-          f"{f.duration / res['wall']:.1f}x ({total:.1f} s in all)")
+          f"{flown / res['wall']:.1f}x ({total:.1f} s in all)")
+    if f.sc.simulator == "rotorpy":
+        print(f"sitl: {res['plant_exit']}; RotorPy's own state in {f.out / ROTORPY_STATE}")
+        landed = [t for t in res["statustexts"] if t.startswith("landed at")]
+        if landed:
+            print(f"sitl: {landed[-1]}")
     if f.options is not None and f.options.faults:  # what was injected and counted
         print(f"sitl: {res['bridge_exit']}")
         print(f"sitl: {res['fcu_exit']}")
@@ -317,19 +372,21 @@ def cmd_sitl(args: argparse.Namespace) -> int:
     if not 1 <= n <= MAX_VEHICLES:
         raise UsageError(f"--vehicles must be within [1, {MAX_VEHICLES}], got {n}")
     rs = run_settings(args, sc)
+    if sc.simulator == "rotorpy":
+        _rotorpy_usage(args, n)
     if args.signing_key is not None:  # a bad key file is bad input: nothing starts
         signing_key_from(args.signing_key)
     base = Ports(args.plant_port, args.gcs_port, args.api_port)
     options = StackOptions(args.loss, args.dup, args.reorder, args.delay, args.fault_seed,
                            args.resend_timeout, args.plant_timeout, args.gcs_timeout,
                            args.gcs_loss_action, args.rt_priority)
+    pin = not (args.realtime or args.no_pin or sc.simulator == "rotorpy")
     flights = [Flight(sc, args.scenario, rs.out if n == 1 else rs.out / f"vehicle{i + 1}",
                       rs.duration, rs.rate, args.realtime, base.instance(i), i + 1,
-                      args.signing_key, options,
-                      None if args.realtime or args.no_pin else lockstep_cpu(i))
+                      args.signing_key, options, lockstep_cpu(i) if pin else None)
                for i in range(n)]
     names = [f"{sc.name} #{f.sysid}" if n > 1 else sc.name for f in flights]
-    busy = busy_port([f.ports for f in flights])
+    busy = busy_port([f.ports for f in flights], plant_tcp=sc.simulator == "rotorpy")
     if busy:  # nothing starts, nothing is sent: never a vehicle this command did not start
         raise UsageError(busy)
     make_out_dir(rs.out)
@@ -340,6 +397,20 @@ def cmd_sitl(args: argparse.Namespace) -> int:
     if failed or errors:
         return 1
     return max(_report(f, results[f.sysid], rs.transient, total, n > 1) for f in flights)
+
+
+def _rotorpy_usage(args: argparse.Namespace, n: int) -> None:
+    """What a RotorPy flight cannot do (UsageError): real time (RotorPy's PX4 vehicle is
+    lockstep), several vehicles, link faults (the sim-bridge injects them)."""
+    if args.realtime:
+        raise UsageError("--realtime: a rotorpy scenario flies in lockstep (PX4's simulator "
+                         "API, RotorPy's PX4Multirotor)")
+    if n != 1:
+        raise UsageError("--vehicles: a rotorpy scenario flies one vehicle")
+    for opt in ("loss", "dup", "reorder", "delay"):
+        if getattr(args, opt):
+            raise UsageError(f"--{opt}: link faults are injected by sim-bridge, not in a "
+                             "rotorpy flight")
 
 
 def add_parser(sub: Any) -> None:

@@ -1,7 +1,7 @@
 """RotorPy's PX4Multirotor as the plant process: a simulator nobody here wrote, flown by the
 firmware over PX4's simulator API (``fcu --plant-api px4``).
 
-    python -m sim_bridge.rotorpy_runner [SCENARIO] [--bind ADDR] [--port 4560]
+    python -m sim_bridge.rotorpy_runner [SCENARIO] [--bind ADDR] [--port 4560] [--rate HZ]
         [--state-log FILE] [--duration S] [--seed N]
 
 RotorPy (``pip install 'rotorpy[px4]'``, this project's extra ``rotorpy``) is used as shipped:
@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from fcu import frames
-from fcu.platform.argtypes import OneLineParser, int_range, positive, udp_port
+from fcu.platform.argtypes import OneLineParser, int_range, positive, rate_hz, udp_port
 from sim_bridge.scenario import Scenario, ScenarioError, load_scenario
 
 REPLY_TIMEOUT_S = 0.01  # RotorPy's PX4Multirotor waits this long for each reply
@@ -142,6 +142,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bind", default="127.0.0.1", help="address to listen on")
     p.add_argument("--port", type=udp_port("--port"), default=4560,
                    help="TCP port to listen on (default 4560, PX4's)")
+    p.add_argument("--rate", type=rate_hz(), default=None, metavar="HZ",
+                   help="steps per simulated second (default: the scenario's run.rate)")
     p.add_argument("--state-log", type=Path, default=None, metavar="FILE",
                    help="RotorPy's state of every step, as CSV")
     p.add_argument("--duration", type=positive("--duration"), default=None, metavar="S",
@@ -197,6 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rotorpy-runner: scenario {sc.source}: {bad[0]}: {bad[1]}", file=err)
         return 2
     np.random.seed(a.seed)
+    rate = a.rate if a.rate is not None else sc.rate
     stop = [False]
 
     def on_signal(signum: int, frame: object) -> None:
@@ -208,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     print(f"rotorpy-runner: {sc.name}: RotorPy's PX4Multirotor (px4_sihsim_quadx_params) at "
-          f"{sc.rate:g} Hz, listening on tcp {a.bind}:{a.port} for the firmware", file=err,
+          f"{rate:g} Hz, listening on tcp {a.bind}:{a.port} for the firmware", file=err,
           flush=True)
     t_wall = time.monotonic()
     vehicle = PX4Multirotor(quad_params, initial_state=initial_state(sc, 4),
@@ -220,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
         log = open(a.state_log, "w", buffering=1)
         log.write(",".join(STATE_COLUMNS) + "\n")
     try:
-        steps, t = run(vehicle, vehicle.initial_state, 1.0 / sc.rate, log, stop, a.duration)
+        steps, t = run(vehicle, vehicle.initial_state, 1.0 / rate, log, stop, a.duration)
     finally:
         if log is not None:
             log.close()

@@ -16,12 +16,14 @@ from groundstation.analysis import figures, telemetry
 
 
 def write_outputs(out: Path, rows: Sequence[Sequence[float]], true_mass: float | None,
-                  transient: float, extra: dict) -> tuple[dict, list[str]]:
+                  transient: float, extra: dict,
+                  until: float | None = None) -> tuple[dict, list[str]]:
     """Write DIR/telemetry.csv, fig3..fig6.png and summary.json; return (summary, names of
-    columns holding non-finite values)."""
+    columns holding non-finite values). ``until`` [s]: the summary's window ends there (the
+    rows after it, a landing, are written all the same)."""
     cols = {c: [r[i] for r in rows] for i, c in enumerate(telemetry.COLUMNS)}
     bad = [c for c, v in cols.items() if not all(math.isfinite(x) for x in v)]
-    s = telemetry.summary(cols, true_mass, transient)
+    s = telemetry.summary(cols, true_mass, transient, until)
     s.update(extra)
     s["rows"] = len(rows)
     out.mkdir(parents=True, exist_ok=True)
@@ -40,8 +42,10 @@ def print_summary(s: dict, wall: float, out: Path, stream=sys.stdout,
     rtf = s["t_end"] / wall if wall > 0 else float("inf")
     lines = [
         f"flew {s['t_end']:g} s in {wall:.2f} s wall time, real-time factor {rtf:.1f}x",
-        f"final m_hat           {s['m_hat_final']:.4f} kg{mt}",
-        f"after t >= {s['transient']:g} s:",
+        f"final m_hat           {s['m_hat_final']:.4f} kg{mt}" + (
+            f" at t = {s['until']:g} s" if "until" in s else ""),
+        f"after t >= {s['transient']:g} s" + (
+            f" until t <= {s['until']:g} s (the landing left out):" if "until" in s else ":"),
         f"  position error |r - r_d|     rms {s['pos_err_rms']:.4g} m, max {s['pos_err_max']:.4g} m"
         f", final |r~|^2 {s['pos_err_sq_final']:.4g} m^2",
         f"  attitude error |eta - eta_d| rms {s['att_err_rms']:.4g} rad, max "

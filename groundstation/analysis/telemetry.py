@@ -73,11 +73,14 @@ def attitude_error_sq(cols: dict[str, list[float]]) -> list[float]:
             for i in range(len(f))]
 
 
-def summary(cols: dict[str, list[float]], true_mass: float | None, transient: float) -> dict:
-    """Headline numbers over t >= transient: final m_hat, position and attitude errors,
-    |rho_dot - v_s|. Position error is |r - r_d(rho)|; attitude error |eta - eta_d|."""
+def summary(cols: dict[str, list[float]], true_mass: float | None, transient: float,
+            until: float | None = None) -> dict:
+    """Headline numbers over t >= transient (and t <= ``until``, when given: a landing after
+    the maneuver left out): final m_hat, position and attitude errors, |rho_dot - v_s|.
+    Position error is |r - r_d(rho)|; attitude error |eta - eta_d|."""
     t = cols["t"]
-    idx = [i for i, ti in enumerate(t) if ti >= transient] or [len(t) - 1]
+    end = math.inf if until is None else until + 1e-9
+    idx = [i for i, ti in enumerate(t) if transient <= ti <= end] or [len(t) - 1]
     r2_all, e2_all = position_error_sq(cols), attitude_error_sq(cols)
     r2 = [r2_all[i] for i in idx]
     e2 = [e2_all[i] for i in idx]
@@ -85,7 +88,7 @@ def summary(cols: dict[str, list[float]], true_mass: float | None, transient: fl
     out = {
         "t_end": t[-1],
         "transient": transient,
-        "m_hat_final": cols["m_hat"][-1],
+        "m_hat_final": cols["m_hat"][idx[-1]],
         "pos_err_rms": math.sqrt(sum(r2) / len(r2)),
         "pos_err_max": math.sqrt(max(r2)),
         "pos_err_sq_final": r2[-1],
@@ -95,6 +98,8 @@ def summary(cols: dict[str, list[float]], true_mass: float | None, transient: fl
     }
     if true_mass is not None:
         out["m_true"] = true_mass
+    if until is not None:
+        out["until"] = until
     return out
 
 
