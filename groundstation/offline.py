@@ -39,14 +39,20 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                   TextColumn("{task.percentage:>5.1f}%"), TimeRemainingColumn(),
                   console=console, transient=True) as bar:
         task = bar.add_task("sim", total=1.0, name=sc.name)
+        counts: dict[str, int] = {}
         rows, sat = run_closed_loop(sc, duration, rate,
-                                    progress=lambda k, n: bar.update(task, completed=k / n))
+                                    progress=lambda k, n: bar.update(task, completed=k / n),
+                                    saturations=counts)
     wall = time.perf_counter() - t0
 
     s, bad = write_outputs(out, rows, sc.plant.m, transient,
                            {"scenario": sc.name, "mode": "simulate", "rate_hz": rate,
-                            "duration_s": duration, "wall_s": wall, "saturation_flags": sat})
+                            "duration_s": duration, "wall_s": wall, "saturation_flags": sat,
+                            "saturations": counts})
     print_summary(s, wall, out)
+    saturated = ", ".join(f"{k} {v}" for k, v in counts.items() if v)
+    if saturated:
+        print(f"saturated steps: {saturated}")
     if bad:
         print(f"gcs: error: the flight diverged: non-finite values in {', '.join(bad)}",
               file=sys.stderr)

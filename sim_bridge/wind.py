@@ -157,7 +157,7 @@ class WindField:
         """The wind [m/s] ENU for the next plant step: the mean plus a new turbulence sample."""
         if not self.turbulent:
             return self.mean
-        nu, nv, nw = self.rng.standard_normal(3)
+        nu, nv, nw = (float(x) for x in self.rng.standard_normal(3))  # plain floats onward
         self.u = self.a[0] * self.u + self.g_u * nu
         gv = self._stage2(self.v, self.a[1], self.g_v, nv)
         gw = self._stage2(self.w, self.a[2], self.g_w, nw)

@@ -24,10 +24,13 @@ Row = tuple[float, ...]
 
 
 def run_closed_loop(sc: Scenario, duration: float, rate: float, substeps: int = 1,
-                    progress: Callable[[int, int], None] | None = None) -> tuple[list[Row], int]:
+                    progress: Callable[[int, int], None] | None = None,
+                    saturations: dict[str, int] | None = None) -> tuple[list[Row], int]:
     """Fly the scenario for ``duration`` [s] at ``rate`` [Hz]; return (telemetry rows, the OR
-    of every step's saturation flags). Rows follow groundstation.analysis.telemetry.COLUMNS, one per
-    step including t = duration."""
+    of every step's saturation flags). Rows follow groundstation.analysis.telemetry.COLUMNS, one
+    per step including t = duration. ``saturations``, if given, receives the steps on which
+    each guard of the law and each axis of the control allocation saturated (the firmware's
+    sat_count, by name)."""
     rows: list[Row] = []
     sat_all = 0
     core = FirmwareCore(sc.params, rate, log_row=rows.append)
@@ -56,4 +59,6 @@ def run_closed_loop(sc: Scenario, duration: float, rate: float, substeps: int = 
             progress(k, n)
     if progress is not None:
         progress(n, n)
+    if saturations is not None:
+        saturations.update(core.saturations())
     return rows, sat_all

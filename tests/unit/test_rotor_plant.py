@@ -124,5 +124,6 @@ def test_turbulence_has_its_sigmas_its_direction_and_its_seed():
     assert [again.step() for _ in range(5)] == [tuple(x) for x in samples[:5]]
     other = WindField(WindSpec(mean=(0.0, 3.0, 0.0), w20=6.0, altitude=3.0, seed=12), 0.01)
     assert other.step() != tuple(samples[0])
+    assert all(type(x) is float for x in again.step())  # plain floats (repr in the CSV)
     calm = WindField(WindSpec(mean=(1.0, 2.0, 0.0)), 0.01)
     assert calm.step() == (1.0, 2.0, 0.0)  # no turbulence: the mean, every step
