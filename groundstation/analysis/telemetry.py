@@ -76,8 +76,9 @@ def attitude_error_sq(cols: dict[str, list[float]]) -> list[float]:
 def summary(cols: dict[str, list[float]], true_mass: float | None, transient: float,
             until: float | None = None) -> dict:
     """Headline numbers over t >= transient (and t <= ``until``, when given: a landing after
-    the maneuver left out): final m_hat, position and attitude errors, |rho_dot - v_s|.
-    Position error is |r - r_d(rho)|; attitude error |eta - eta_d|."""
+    the maneuver left out): final m_hat, position and attitude errors, the mean position error
+    per axis, |rho_dot - v_s|. Position error is |r - r_d(rho)|; attitude error
+    |eta - eta_d|."""
     t = cols["t"]
     end = math.inf if until is None else until + 1e-9
     idx = [i for i, ti in enumerate(t) if transient <= ti <= end] or [len(t) - 1]
@@ -92,6 +93,10 @@ def summary(cols: dict[str, list[float]], true_mass: float | None, transient: fl
         "pos_err_rms": math.sqrt(sum(r2) / len(r2)),
         "pos_err_max": math.sqrt(max(r2)),
         "pos_err_sq_final": r2[-1],
+        # the mean of r - r_d(rho) per ENU axis [m]: the offsets (the sigma-modification's up,
+        # a wind's downwind) apart from the motion about them
+        "pos_err_mean": [sum(cols[a][i] - cols[f"{a}_d"][i] for i in idx) / len(idx)
+                         for a in ("x", "y", "z")],
         "att_err_rms": math.sqrt(sum(e2) / len(e2)),
         "att_err_max": math.sqrt(max(e2)),
         "speed_err_max": max(sp),
