@@ -26,10 +26,12 @@ Firmware -> simulator, one per frame, as PX4's SimulatorMavlink::actuator_contro
                            flags HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 
 The home point, the local ENU frame's origin, is the first position fix of a connection (its
-first HIL_STATE_QUATERNION, as PX4 references its ground-truth local position); local
-positions are fcu.frames.geodetic_to_enu about it. A frame that comes before any usable state
-(or whose state is older than STALE_STATE_US) is answered with the last outputs held, counted,
-never stepped. Lockstep only: the simulator's time is the firmware's clock.
+first HIL_STATE_QUATERNION, as PX4 references its ground-truth local position); local positions
+are fcu.frames.geodetic_to_enu about it. A new connection after one that ran is a reset of the
+plant (counted; a running maneuver stops), with a new clock and a new home. A frame that comes
+before any usable state (or whose state is older than STALE_STATE_US, or whose gyro is not
+finite) is answered with the last outputs held, counted, never stepped. Lockstep only: the
+simulator's time is the firmware's clock.
 """
 
 from __future__ import annotations
@@ -151,10 +153,14 @@ class Px4PlantLink:
         """Connect while there is no simulator; on a new connection, greet it as PX4 does."""
         if not self.link.poll(now):
             return
-        self.home = None  # a new simulator: a new home from its first fix
+        self.home = None  # a new simulator: a new home from its first fix, a new clock
         self.truth = None
         self.newest = None
         self._answer = b""
+        if self.clock.last is not None:  # it replaces one that ran: the plant was reset
+            self.clock.last = None
+            self.clock.c.resets += 1
+            self.on_reset()
         if self.make_heartbeat is not None:
             self.link.send(self.make_heartbeat())
         self.link.send(M.MAVLink_command_long_message(
@@ -232,8 +238,10 @@ class Px4PlantLink:
             self.on_reset()
         rates = sensor_rates(msg)
         if rates is None and (msg.fields_updated & GYRO) == GYRO:
-            self.c.unusable += 1
-        meas = self.measurement(time_usec, rates)
+            self.c.unusable += 1  # a gyro that says it is there but is not finite: held
+            meas = None
+        else:
+            meas = self.measurement(time_usec, rates)
         if meas is None:
             self.c.held += 1
             out = self.hold(time_usec)

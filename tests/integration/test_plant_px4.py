@@ -154,3 +154,50 @@ def test_px4_link_flies_on_ground_truth_and_the_gyro():
         assert link.c.max_state_age_us == 50_000
     finally:
         link.close()
+
+
+def test_px4_link_survives_whatever_the_simulator_sends(tmp_path):
+    """Random field values (NaN, infinities, out-of-range integers, times going back and
+    forth) in every message the link reads, and random bytes between them: the firmware keeps
+    answering each HIL_SENSOR frame it can decode, and exits 0."""
+    import random
+
+    rng = random.Random(14)
+    weird = [math.nan, math.inf, -math.inf, 0.0, -0.0, 1e38, -1e38, 1e-45, 3.0]
+
+    def f():
+        return rng.choice(weird) if rng.random() < 0.5 else rng.uniform(-1e3, 1e3)
+
+    sim_port = free_port()
+    sim = FakePx4Sim(sim_port)
+    fw = start_fw(tmp_path, plant_port=sim_port, extra=("--plant-api", "px4", "--rate", "250"))
+    try:
+        sim.accept()
+        for k in range(300):
+            kind = rng.randrange(4)
+            t = rng.choice([k * DT, rng.randrange(2**63), 0, k * DT - 10 * DT])
+            if kind == 0:
+                sim.send(M.MAVLink_hil_sensor_message(
+                    max(t, 0), *(f() for _ in range(12)), f(), rng.randrange(2**32),
+                    rng.randrange(3)))
+            elif kind == 1:
+                sim.send(M.MAVLink_hil_state_quaternion_message(
+                    max(t, 0), [f(), f(), f(), f()], f(), f(), f(),
+                    rng.randrange(-2**31, 2**31), rng.randrange(-2**31, 2**31),
+                    rng.randrange(-2**31, 2**31), *(rng.randrange(-2**15, 2**15) for _ in range(3)),
+                    0, 0, 0, 0, 0))
+            elif kind == 2:
+                sim.send(M.MAVLink_hil_gps_message(max(t, 0), rng.randrange(256), 0, 0, 0, 0, 0,
+                                                   0, 0, 0, 0, 0, 0))
+            else:
+                sim.raw(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 80))))
+        # and then a sane simulator again (from a new time origin: a reset)
+        sim.drop()
+        sim.accept()
+        fly_frames(sim, 0, 10, r=(0.0, 0.0, 1.0))
+    finally:
+        rc = stop(fw.proc)
+        sim.close()
+    assert rc == 0
+    line = fw.stderr.read_text().strip().splitlines()[-1]
+    assert "unusable" in line and "px4 link: connections 2" in line, line
