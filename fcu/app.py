@@ -423,7 +423,7 @@ class Firmware:
         tick; shed after it)."""
         fd = self.plant.fileno()
         if fd != self._socks[0]:  # a TCP plant link connected, or lost its connection
-            self._socks = [fd, *self._gcs_socks] if fd >= 0 else [-1, *self._gcs_socks]
+            self._socks = [fd, *self._gcs_socks]
         try:
             ready, _, _ = select.select(self._socks if fd >= 0 else self._gcs_socks, [], [],
                                         max(0.0, timeout))

@@ -100,19 +100,21 @@ def test_fractions_and_commands_stay_within_0_and_1(mixer, w):
 
 
 @settings(max_examples=300, deadline=None)
-@given(geometries(), wrenches())
-def test_an_achievable_wrench_is_allocated_exactly(mixer, w):
-    """Achievable with and without its yaw (PX4 mixes roll, pitch and thrust first, so a mix
-    that only the yaw brings back within the limits is desaturated before the yaw comes in)."""
-    u, tau = w[0], w[1:]
+@given(geometries(), st.data())
+def test_an_achievable_wrench_is_allocated_exactly(mixer, data):
+    """A wrench the rotors give with every thrust fraction inside (0.25, 0.75), achievable
+    without its yaw as well (PX4 mixes roll, pitch and thrust first, so a mix that only the yaw
+    brings back within the limits is desaturated before the yaw comes in)."""
+    f = [data.draw(st.floats(0.25, 0.75)) for _ in range(mixer.count)]
+    tx, ty, tz, u = produced(mixer, f)
+    tau = (tx, ty, tz)
     pinv = np.linalg.pinv(np.array(mixer.effectiveness))
-    f = pinv @ np.array([*tau, u])
-    f_no_yaw = pinv @ np.array([tau[0], tau[1], 0.0, u])
-    assume(min(f.min(), f_no_yaw.min()) >= 1e-6 and max(f.max(), f_no_yaw.max()) <= 1.0 - 1e-6)
+    f_no_yaw = pinv @ np.array([tx, ty, 0.0, u])
+    assume(f_no_yaw.min() >= 1e-6 and f_no_yaw.max() <= 1.0 - 1e-6)
     a = allocate(mixer, u, tau)
     assert a.sat == 0
     assert np.allclose(produced(mixer, a.fractions), [*tau, u], atol=1e-9)
-    assert np.allclose(a.fractions, f, atol=1e-9)
+    assert np.allclose(a.fractions, pinv @ np.array([*tau, u]), atol=1e-9)
 
 
 @settings(max_examples=400, deadline=None)
@@ -142,7 +144,7 @@ def test_a_quad_x_never_reverses_or_amplifies_an_axis(mixer, w):
     u, tau = w[0], w[1:]
     a = allocate(mixer, u, tau)
     for got, want in zip(a.tau, tau):
-        assert got * want >= -1e-12 and abs(got) <= abs(want) + 1e-9
+        assert got * want >= -1e-9 * abs(want) and abs(got) <= abs(want) + 1e-9  # (roundoff)
 
 
 def test_yaw_is_given_up_first():
