@@ -109,9 +109,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
-    for name in builtin_names():
+    names = builtin_names()
+    width = max(len(n) for n in names)
+    for name in names:
         sc = load_scenario(name)
-        print(f"{name:12s} {sc.description}")
+        print(f"{name:{width}s} {sc.description}")
     return 0
 
 
