@@ -3,19 +3,24 @@
 (fcu.modules.plant_link), the ground-station links and servers (fcu.modules.gcs: commands,
 streams, parameters, missions) and the onboard logger (fcu.modules.logger).
 
-    fcu [--mode lockstep|realtime] [--rate HZ] [--plant HOST:PORT] [--sysid 1] [--bind ADDR]
-        [--remote-host HOST] [--gcs-port 14550] [--api-port 14540+i] [--gcs-local-port 18570+i]
-        [--api-local-port 14580+i] [--params FILE] [--log-dir DIR] [--plant-timeout S]
-        [--gcs-timeout S] [--gcs-loss-action continue|hold|land] [--signing-key FILE] [--uid N]
+    fcu [--mode lockstep|realtime] [--rate HZ] [--plant HOST:PORT] [--plant-api native|px4]
+        [--sysid 1] [--bind ADDR] [--remote-host HOST] [--gcs-port 14550] [--api-port 14540+i]
+        [--gcs-local-port 18570+i] [--api-local-port 14580+i] [--params FILE] [--log-dir DIR]
+        [--plant-timeout S] [--gcs-timeout S] [--gcs-loss-action continue|hold|land]
+        [--signing-key FILE] [--uid N]
 
-Links (all UDP, MAVLink 2, common dialect); instance i = sysid - 1, as PX4 SITL numbers them:
-  plant   sends HEARTBEAT (1 Hz wall) to the bridge at --plant; receives ODOMETRY, answers each
-          with one HIL_ACTUATOR_CONTROLS (lockstep) or sends one per tick (real-time).
-  gcs     local 18570 + i, remote 14550 (QGroundControl listens there)
-  api     local 14580 + i, remote 14540 + i (MAVSDK listens there)
+Links (MAVLink 2, common dialect); instance i = sysid - 1, as PX4 SITL numbers them:
+  plant   --plant-api native (UDP): sends HEARTBEAT (1 Hz wall) to the bridge at --plant;
+          receives ODOMETRY, answers each with one HIL_ACTUATOR_CONTROLS (lockstep) or sends one
+          per tick (real-time). --plant-api px4 (TCP, lockstep): PX4's simulator API to the
+          simulator listening at --plant (fcu.modules.plant_link_px4): HIL_SENSOR and
+          HIL_STATE_QUATERNION in, HIL_ACTUATOR_CONTROLS with motor commands out.
+  gcs     UDP local 18570 + i, remote 14550 (QGroundControl listens there)
+  api     UDP local 14580 + i, remote 14540 + i (MAVSDK listens there)
           Each sends HEARTBEAT (1 Hz) and its telemetry streams (fcu.modules.gcs.streams) to its
           remote port from boot, and answers whoever talks to its local port: the parameter
-          and mission protocols, COMMAND_LONG and COMMAND_INT (fcu.modules.gcs.commands).
+          and mission protocols, COMMAND_LONG and COMMAND_INT (fcu.modules.gcs.commands),
+          offboard setpoints (SET_POSITION_TARGET_LOCAL_NED).
 
 Lockstep: the plant owns time; the firmware's clock is the time_usec of the last state, and it
 runs exactly one control step per new state. Real-time: a fixed-rate loop on the wall clock
@@ -54,6 +59,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from fcu.contracts import ActuatorOutputs, Severity
 from fcu.frames import geodetic_to_enu
 from fcu.mavlink.link import Addr, UdpLink
+from fcu.modules.control_allocator import allocation_input, allocation_problem, motor_output
 from fcu.modules.core import FirmwareCore
 from fcu.modules.gcs import offboard, streams
 from fcu.modules.gcs.commands import CommandDispatcher
@@ -63,7 +69,8 @@ from fcu.modules.gcs.param_server import ParamServer
 from fcu.modules.logger import Logger
 from fcu.modules.navigator.param_path import table_problem
 from fcu.modules.options import PLANT_TIMEOUT_S, add_failsafe_options
-from fcu.modules.plant_link import NativePlantLink
+from fcu.modules.plant_link import NativePlantLink, PlantLink
+from fcu.modules.plant_link_px4 import Px4PlantLink
 from fcu.platform.argtypes import (
     OneLineParser,
     bounded,
@@ -144,7 +151,7 @@ class Firmware:
                  params_file: Path | None = None, log_dir: Path | None = None,
                  plant_timeout: float = PLANT_TIMEOUT_S, gcs_timeout: float = 0.0,
                  gcs_loss_action: str = "hold", signing_key: bytes | None = None,
-                 uid: int | None = None) -> None:
+                 uid: int | None = None, plant_api: str = "native") -> None:
         self.mode = mode
         self.lockstep = mode == "lockstep"
         self.rate = rate
@@ -171,14 +178,24 @@ class Firmware:
                                   signing_key, greet=self._greet, on_heard=self._gcs_heard)
         self.params_file = params_file
         self._boot()
-        self.plant = NativePlantLink(UdpLink(bind=(bind, 0), remote=plant, sysid=sysid,
-                                             compid=1),
-                                     self.lockstep, self.core.expected_dt_us,
-                                     step=self._plant_step, on_reset=self._plant_reset)
+        self.plant: PlantLink
+        if plant_api == "px4":
+            if not self.lockstep:
+                raise ValueError("--plant-api px4 runs in lockstep only: the simulator's "
+                                 "HIL_SENSOR time is the firmware's clock")
+            self.plant = Px4PlantLink(plant, sysid, self.core.expected_dt_us,
+                                      step=self._plant_step, hold=self._plant_hold,
+                                      on_reset=self._plant_reset, heartbeat=self.heartbeat)
+        else:
+            self.plant = NativePlantLink(UdpLink(bind=(bind, 0), remote=plant, sysid=sysid,
+                                                 compid=1),
+                                         self.lockstep, self.core.expected_dt_us,
+                                         step=self._plant_step, on_reset=self._plant_reset)
         self.missions = Missions(sysid, lambda: self.core, send=self.gcs.send_to,
                                  broadcast=self.gcs.broadcast, statustext=self.statustext)
         self.commands = CommandDispatcher(sysid, self)
-        self._socks = [self.plant.fileno(), *self.gcs.socks()]
+        self._gcs_socks = list(self.gcs.socks())
+        self._socks = [self.plant.fileno(), *self._gcs_socks]
 
     def _boot(self) -> None:
         """Read the parameter store and build the core: at start-up and on reboot."""
@@ -256,6 +273,8 @@ class Firmware:
         """The parameter server's whole-table check: the path's Assumption 1, and, in flight,
         that the change does not drop the vehicle."""
         problem = table_problem(values, changed)
+        if problem is None and (changed is None or allocation_input(changed)):
+            problem = allocation_problem(values)
         core = getattr(self, "core", None)  # None while the store loads at boot
         if problem is None and core is not None:
             problem = core.in_flight_problem(values, changed)
@@ -295,7 +314,7 @@ class Firmware:
             load_permille=self.loop.load_permille, dropped=dropped,
             drop_rate_permyriad=int(10000 * dropped / rx) if rx else 0, missed=fc.missed,
             duplicates=fc.duplicates, resets=fc.resets, overruns=self.loop.overruns,
-            sat_count=sum(core.controller.c.saturations.values()), lockstep=self.lockstep,
+            sat_count=sum(core.saturations().values()), lockstep=self.lockstep,
             jitter_us=self.loop.jitter_window_max, row=self.last_row,
             row_usec=self.last_row_usec, store_ok=self.params.save_error is None,
             battery=core.battery.state, home=core.home,
@@ -339,7 +358,17 @@ class Firmware:
         if 0.0 < d <= 1.0:  # simulated time passed (a bigger jump is a new plant's clock)
             self.gcs_silence_fw += d
         self.fw_time = time_usec / 1e6
-        return ActuatorOutputs(time_usec, wrench, core.armed, core.running, True)
+        return core.outputs(time_usec, wrench, True, self.motor_output())
+
+    def motor_output(self) -> bool:
+        """Whether the plant gets motor commands: always on the PX4 simulator link, on the
+        native link when CA_OUT_MODE = 1 (fcu.modules.control_allocator)."""
+        return self.plant.motors or motor_output(self.core.values)
+
+    def _plant_hold(self, time_usec: int) -> ActuatorOutputs:
+        """A frame that cannot be stepped (no usable state): the last outputs held."""
+        core = self.core
+        return core.outputs(time_usec, core.reply, True, self.motor_output())
 
     def _plant_reset(self) -> None:
         self.core.plant_reset()
@@ -363,7 +392,7 @@ class Firmware:
             self._check_gcs()
             self.stream()
             return
-        self.plant.send(ActuatorOutputs(fw_usec, wrench, core.armed, core.running, False))
+        self.plant.send(core.outputs(fw_usec, wrench, False, self.motor_output()))
         self._after_step()
 
     def _stalled(self, late: float, now: float) -> None:
@@ -439,14 +468,18 @@ class Firmware:
         """Wait up to ``timeout`` [s] for datagrams and handle them: the plant's first, then
         the ground stations' (decoded until ``deadline`` [s monotonic], the next real-time
         tick; shed after it)."""
+        fd = self.plant.fileno()
+        if fd != self._socks[0]:  # a TCP plant link connected, or lost its connection
+            self._socks = [fd, *self._gcs_socks]
         try:
-            ready, _, _ = select.select(self._socks, [], [], max(0.0, timeout))
+            ready, _, _ = select.select(self._socks if fd >= 0 else self._gcs_socks, [], [],
+                                        max(0.0, timeout))
         except InterruptedError:
             return
         if not ready:
             return
         t0 = time.monotonic()
-        if self._socks[0] in ready and self.plant.receive(t0):
+        if fd >= 0 and fd in ready and self.plant.receive(t0):
             if self.lockstep:
                 self._after_step()
             elif self.core.commander.failsafe:
@@ -465,6 +498,10 @@ class Firmware:
     def _services(self, now: float, next_hk: float) -> float:
         """Wall-clock work of both loops: 1 Hz housekeeping, parameter and mission protocol
         timers. Returns the next housekeeping time."""
+        self.plant.service(now)
+        for text in self.plant.notices:
+            self.statustext(text, Severity.INFO)
+        self.plant.notices.clear()
         if now >= next_hk:
             self.housekeeping(now)
             next_hk = now + 1.0
@@ -523,7 +560,7 @@ class Firmware:
         core = self.core
         fc = self.plant.clock.c
         cc = core.controller.c
-        sat = ", ".join(f"{k} {v}" for k, v in cc.saturations.items() if v) or "none"
+        sat = ", ".join(f"{k} {v}" for k, v in core.saturations().items() if v) or "none"
         parts = [f"fcu: {self.mode} exit: frames {fc.frames}, steps {cc.steps}, duplicates "
                  f"{fc.duplicates}, resets {fc.resets}, missed {fc.missed}, late {fc.late}, "
                  f"dropped {self.dropped_total()}, non-finite {cc.nonfinite}, failsafes "
@@ -536,6 +573,9 @@ class Firmware:
                 parts.append(f"stalls {self.loop.stalls}")
         if self.signing:
             parts.append(self.gcs.signing_summary())
+        extra = self.plant.summary()
+        if extra:
+            parts.append(extra)
         return "; ".join(parts)
 
     def close(self) -> None:
@@ -551,7 +591,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--rate", type=rate_hz(), default=500.0, help="control rate [Hz]")
     ap.add_argument("--plant", type=hostport, default=("127.0.0.1", 4560),
-                    help="the sim-bridge's HOST:PORT")
+                    help="the plant's HOST:PORT: the sim-bridge (UDP), or with --plant-api px4 "
+                         "the simulator's TCP port")
+    ap.add_argument("--plant-api", choices=("native", "px4"), default="native",
+                    help="native: this project's plant link (ODOMETRY in, HIL_ACTUATOR_CONTROLS "
+                         "out, UDP); px4: PX4's simulator API (HIL_SENSOR and "
+                         "HIL_STATE_QUATERNION in, motor commands out, TCP; lockstep)")
     ap.add_argument("--sysid", type=sysid(), default=1,
                     help="MAVLink system id; instance i = sysid - 1 numbers the ports as PX4 "
                          "SITL does (default 1)")
@@ -629,9 +674,12 @@ def main(argv: list[str] | None = None) -> int:
         fw = Firmware(args.mode, args.rate, args.plant, args.bind, endpoints, args.sysid,
                       params_file, args.log_dir, plant_timeout=args.plant_timeout,
                       gcs_timeout=args.gcs_timeout, gcs_loss_action=args.gcs_loss_action,
-                      signing_key=key, uid=args.uid)
+                      signing_key=key, uid=args.uid, plant_api=args.plant_api)
     except OSError as e:  # names the link and its port
         print(f"fcu: error: {e.strerror or e}", file=sys.stderr)
+        return 2
+    except ValueError as e:
+        print(f"fcu: error: argument --plant-api: {e}", file=sys.stderr)
         return 2
 
     fw.spin = args.spin_us / 1e6

@@ -3,7 +3,7 @@
     gcs simulate SCENARIO --out DIR [--duration S] [--rate HZ] [--transient S] [--batch FILE]
     gcs plot LOG [--out DIR] [--mass KG]     Figures 3-6 from a telemetry.csv or a .tlog
     gcs scenarios                            the built-in scenarios
-    gcs params [--markdown]                  the parameter table
+    gcs params [--markdown] [--plant]        the parameter table (or the plant's)
 """
 
 from __future__ import annotations
@@ -42,14 +42,20 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                   TextColumn("{task.percentage:>5.1f}%"), TimeRemainingColumn(),
                   console=console, transient=True) as bar:
         task = bar.add_task("sim", total=1.0, name=sc.name)
+        counts: dict[str, int] = {}
         rows, sat = run_closed_loop(sc, duration, rate,
-                                    progress=lambda k, n: bar.update(task, completed=k / n))
+                                    progress=lambda k, n: bar.update(task, completed=k / n),
+                                    saturations=counts)
     wall = time.perf_counter() - t0
 
     s, bad = write_outputs(out, rows, sc.plant.m, transient,
                            {"scenario": sc.name, "mode": "simulate", "rate_hz": rate,
-                            "duration_s": duration, "wall_s": wall, "saturation_flags": sat})
+                            "duration_s": duration, "wall_s": wall, "saturation_flags": sat,
+                            "saturations": counts})
     print_summary(s, wall, out)
+    saturated = ", ".join(f"{k} {v}" for k, v in counts.items() if v)
+    if saturated:
+        print(f"saturated steps: {saturated}")
     if bad:
         print(f"gcs: error: the flight diverged: non-finite values in {', '.join(bad)}",
               file=sys.stderr)
@@ -135,19 +141,27 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
-    for name in builtin_names():
+    names = builtin_names()
+    width = max(len(n) for n in names)
+    for name in names:
         sc = load_scenario(name)
-        print(f"{name:12s} {sc.description}")
+        print(f"{name:{width}s} {sc.description}")
     return 0
 
 
 def cmd_params(args: argparse.Namespace) -> int:
     from fcu import params
 
+    rows = params.PARAMS
+    if args.plant:
+        from sim_bridge.plant import VEHICLE
+        from sim_bridge.wind import WIND
+
+        rows = VEHICLE + WIND
     if args.markdown:
-        sys.stdout.write(params.markdown_table())
+        sys.stdout.write(params.markdown_table(rows))
         return 0
-    for p in params.PARAMS:
+    for p in rows:
         print(f"{p.name:16s} {p.default:<12g} {p.unit:8s} [{p.lo:g}, {p.hi:g}]  {p.meaning}")
     return 0
 
@@ -174,4 +188,7 @@ def add_parsers(sub: Any) -> None:
 
     pp = sub.add_parser("params", help="print the parameter table")
     pp.add_argument("--markdown", action="store_true", help="as a Markdown table")
+    pp.add_argument("--plant", action="store_true",
+                    help="the plant's true vehicle and wind (sim-bridge's tables, scenario keys "
+                         "vehicle.* and wind.*), not the firmware's parameters")
     pp.set_defaults(func=cmd_params)

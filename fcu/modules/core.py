@@ -35,6 +35,7 @@ from collections.abc import Callable, Mapping
 from fcu import params as ptable
 from fcu.contracts import (
     ZERO_WRENCH,
+    ActuatorOutputs,
     FlightMode,
     Measurement,
     Severity,
@@ -45,6 +46,7 @@ from fcu.contracts import (
 from fcu.control import ControllerConfig, ControllerState, Evaluation
 from fcu.modules.battery import Battery
 from fcu.modules.commander import ON_GROUND_MARGIN_M, TAKEN_OFF_M, Commander
+from fcu.modules.control_allocator import ControlAllocator
 from fcu.modules.controller import Controller
 from fcu.modules.navigator import LAND_TOUCH_M, Navigator
 from fcu.modules.navigator import modes as nav_modes
@@ -56,6 +58,8 @@ Notify = Callable[..., None]  # notify(text, severity=Severity.WARNING)
 GCS_LOSS_ACTIONS = ("continue", "hold", "land")
 #: Parameters the flying maneuver is built from: they cannot change while it runs.
 LOCKED_IN_FLIGHT = ("PTH_", "SPD_", "MIS_", "MAN_RHO0", "MAN_KHAT0")
+#: ... and what the control allocation is built from, in any flight.
+LOCKED_ALLOCATION = ("CA_", "THR_MDL_FAC")
 #: Guards checked against the flight when they change while it runs (in_flight_problem).
 SET_DOWN_S = 1.0  # [s] on the ground with the reference there: landed (without a landing)
 FLIGHT_GUARDS = frozenset({"LIM_THR_MAX", "LIM_THR_MIN", "LIM_KHAT_MIN", "LIM_KHAT_MAX",
@@ -76,6 +80,7 @@ class FirmwareCore:
         self.controller = Controller(self.values)
         self.battery = Battery(self.values)
         self.home: Vec3 | None = None  # ENU [m]: the first position fix, or MAV_CMD_DO_SET_HOME
+        self.allocator = ControlAllocator(self.values)
         self.expected_dt_us = int(round(1e6 / rate_hz))
         self.log_row = log_row
         self.notify: Notify = notify or (lambda text, severity=Severity.WARNING: None)
@@ -152,6 +157,22 @@ class FirmwareCore:
             return 0.0
         return (self.last_usec - self.t0_usec) / 1e6
 
+    def saturations(self) -> dict[str, int]:
+        """Steps on which each guard of the law (fcu.modules.controller.SAT_NAMES) and each
+        axis of the control allocation (fcu.modules.control_allocator.SAT_NAMES) saturated."""
+        return {**self.controller.c.saturations, **self.allocator.c.saturations}
+
+    def outputs(self, time_usec: int, wrench: Wrench, lockstep: bool,
+                motors: bool) -> ActuatorOutputs:
+        """The outputs for the plant of the frame ``time_usec`` [us]: the wrench and the flags,
+        and with ``motors`` the normalized motor commands the control allocation gives for it
+        (every motor stopped while disarmed)."""
+        commands: tuple[float, ...] = ()
+        if motors:
+            a = self.allocator
+            commands = a.commands(wrench) if self.armed else a.idle()
+        return ActuatorOutputs(time_usec, wrench, self.armed, self.running, lockstep, commands)
+
     def status(self) -> VehicleStatus:
         m = self.meas
         return self.commander.status(None if m is None else m.r[2], self.values["LND_ALT"],
@@ -169,11 +190,13 @@ class FirmwareCore:
         self.navigator.set_params(self.values)
         self.controller.configure(self.values)
         self.battery.configure(self.values)
+        self.allocator.configure(self.values)
 
     def param_locked(self, name: str) -> str | None:
         """Why parameter ``name`` cannot change now, or None (a mode's legs keep what they
         were built with, so only the maneuver's path locks its parameters)."""
-        if self.running and not self.navigator.on_legs and name.startswith(LOCKED_IN_FLIGHT):
+        if self.running and (name.startswith(LOCKED_ALLOCATION) or (
+                not self.navigator.on_legs and name.startswith(LOCKED_IN_FLIGHT))):
             return f"{name} cannot change while the maneuver runs"
         return None
 

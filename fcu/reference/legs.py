@@ -33,6 +33,7 @@ from fcu.contracts import ReferenceSample, Vec3
 from fcu.reference.profiles import SpeedScale
 from fcu.reference.reference import YawLike
 from fcu.reference.spline import MissionSpeed, SplinePath
+from fcu.xp import SCALAR, Namespace
 
 JOIN_T = 0.5  # [s] the blend from the old reference's geometry onto a new leg's path
 RAY_LENGTH = 100_000.0  # [m] a velocity setpoint's straight path (flown until replaced)
@@ -78,8 +79,8 @@ class YawTurn:
     acc0: float = 0.0
     psi1: float | None = None
 
-    def eval(self, t: float) -> tuple[float, float, float]:
-        """(psi_d, psi_d', psi_d'') at time t [s]."""
+    def eval(self, t: float, xp: Namespace = SCALAR) -> tuple[float, float, float]:
+        """(psi_d, psi_d', psi_d'') at time t [s] (floats only: a leg flies alone)."""
         target = self.psi0 if self.psi1 is None else self.psi1
         tau = t - self.t0
         if self.T <= 0.0 or tau >= self.T:

@@ -71,9 +71,9 @@ class YawReference:
     phase: float = 0.0
     bias: float = 0.0
 
-    def eval(self, t: float) -> tuple[float, float, float]:
+    def eval(self, t: float, xp: Namespace = SCALAR) -> tuple[float, float, float]:
         """(psi_d, psi_d', psi_d'') at time t [s] (``yaw_eval``)."""
-        return yaw_eval(self, t)
+        return yaw_eval(self, t, xp)
 
 
 def speed_eval(sp: SpeedProfile, rd1: Vec3, rd2: Vec3, t: float,

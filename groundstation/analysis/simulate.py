@@ -1,23 +1,25 @@
 """The closed loop in one process: the firmware core against the plant, no network.
 
 This is what ``gcs simulate`` runs. It drives fcu.modules.core.FirmwareCore exactly as the fcu
-process
-does in lockstep, frame by frame, with the plant's clock in integer microseconds: frame k has
-time_usec = k * dt_us, dt_us = round(1e6 / rate). The controller evaluates at each frame and
-its (u, tau) are held while the plant advances to the next one. The only difference from a
-lockstep SITL flight is the wire: here the firmware sees the plant's float64 state, over MAVLink
-it sees float32 fields.
+process does in lockstep (with its control allocation when the vehicle takes motor commands),
+against the scenario's true vehicle (sim_bridge.model: rigid or rotors, drag, wind), frame by
+frame, with the plant's clock in integer microseconds: frame k has time_usec = k * dt_us,
+dt_us = round(1e6 / rate). The controller evaluates at each frame and its outputs are held
+while the plant advances to the next one. The only difference from a lockstep SITL flight is
+the wire: here the firmware sees the plant's float64 state, over MAVLink it sees float32
+fields.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from fcu.modules.control_allocator import motor_output
 from fcu.modules.core import FirmwareCore
 from fcu.modules.navigator.mission import build_plan
 from groundstation.analysis import failures as F
-from sim_bridge.plant import ground_contact, rk4_step
+from sim_bridge.model import PlantModel
 from sim_bridge.scenario import Scenario
 
 Row = tuple[float, ...]
@@ -35,14 +37,20 @@ class Flown:
     sat_all: int
     sat_steps: int
     failure: str | None = None
+    saturations: dict[str, int] = field(default_factory=dict)  # steps saturated, by guard
 
 
 def run_closed_loop(sc: Scenario, duration: float, rate: float, substeps: int = 1,
-                    progress: Callable[[int, int], None] | None = None) -> tuple[list[Row], int]:
+                    progress: Callable[[int, int], None] | None = None,
+                    saturations: dict[str, int] | None = None) -> tuple[list[Row], int]:
     """Fly the scenario for ``duration`` [s] at ``rate`` [Hz]; return (telemetry rows, the OR
-    of every step's saturation flags). Rows follow groundstation.analysis.telemetry.COLUMNS, one per
-    step including t = duration."""
+    of every step's saturation flags). Rows follow groundstation.analysis.telemetry.COLUMNS, one
+    per step including t = duration. ``saturations``, if given, receives the steps on which
+    each guard of the law and each axis of the control allocation saturated (the firmware's
+    sat_count, by name)."""
     f = _loop(sc, duration, rate, substeps, progress, watch=False)
+    if saturations is not None:
+        saturations.update(f.saturations)
     return f.rows, f.sat_all
 
 
@@ -72,12 +80,13 @@ def _loop(sc: Scenario, duration: float, rate: float, substeps: int,
     dt_us = int(round(1e6 / rate))
     dt = dt_us / 1e6
     n = int(round(duration * 1e6 / dt_us))
-    s = sc.initial
+    plant = PlantModel(sc.vehicle, sc.initial, sc.wind, dt)
+    motors = motor_output(core.values)
     every = max(1, n // 200)
     failure = None
     try:
         for k in range(n + 1):
-            w = core.step(k * dt_us, s.measurement())
+            w = core.step(k * dt_us, plant.state.measurement())
             sat_all |= core.ev.sat
             if not core.running:  # the failsafe stopped the maneuver (non-finite output)
                 failure = F.nonfinite_text(k * dt_us / 1e6)
@@ -87,7 +96,7 @@ def _loop(sc: Scenario, duration: float, rate: float, substeps: int,
                 break
             if k == n:
                 break
-            s = ground_contact(rk4_step(s, w.u, w.tau, sc.plant, dt, substeps))
+            plant.step(core.outputs(k * dt_us, w, True, motors), dt, substeps)
             if progress is not None and k % every == 0:
                 progress(k, n)
     except ARITHMETIC:
@@ -96,4 +105,4 @@ def _loop(sc: Scenario, duration: float, rate: float, substeps: int,
         failure = F.nonfinite_text(len(rows) * dt_us / 1e6)  # the first step without its row
     if progress is not None:
         progress(n, n)
-    return Flown(rows, sat_all, sat_steps, failure)
+    return Flown(rows, sat_all, sat_steps, failure, core.saturations())

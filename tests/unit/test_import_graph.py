@@ -17,12 +17,14 @@ PACKAGES = ("fcu", "sim_bridge", "groundstation")
 #: lowest first; a module belongs to the first layer with a prefix of its dotted name
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("pure", ("fcu.contracts", "fcu.frames", "fcu.params", "fcu.xp", "fcu.control",
-              "fcu.reference", "sim_bridge.plant")),
+              "fcu.reference", "sim_bridge.plant", "sim_bridge.rotors", "sim_bridge.wind",
+              "sim_bridge.model")),
     ("infrastructure", ("fcu.mavlink", "fcu.platform")),
     ("firmware modules", ("fcu.modules", "sim_bridge.faults")),
     ("schema, analysis, client", ("sim_bridge.scenario", "groundstation.analysis",
                                   "groundstation.client", "groundstation.errors")),
-    ("processes and commands", ("fcu.app", "sim_bridge.bridge", "groundstation.launcher",
+    ("processes and commands", ("fcu.app", "sim_bridge.bridge", "sim_bridge.rotorpy_runner",
+                                "groundstation.launcher",
                                 "groundstation.link_options", "groundstation.run_options",
                                 "groundstation.commands", "groundstation.modes",
                                 "groundstation.watch",
