@@ -63,6 +63,9 @@ def port_in_use(port: int, host: str = "127.0.0.1", tcp: bool = False) -> str | 
     """Why UDP (or TCP) ``host:port`` cannot be bound now (another process holds it), or
     None."""
     s = socket.socket(socket.AF_INET, socket.SOCK_STREAM if tcp else socket.SOCK_DGRAM)
+    if tcp:  # as the listener will (pymavlink's tcpin): a closed connection's TIME_WAIT is
+        # no holder, a listening socket still is
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
         s.bind((host, port))
     except OSError as e:

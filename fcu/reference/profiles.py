@@ -42,24 +42,35 @@ class SpeedProfile:
 
 @dataclass(frozen=True, slots=True)
 class SpeedScale:
-    """A factor k(t) on the speed assignment, for pause and continue and a start ramp:
-    k goes from ``k_from`` at t0 to ``k_to`` at t0 + T along a C1 smoothstep, so
-    v_s -> k v_s, v_s^rho -> k v_s^rho, v_s^t -> k v_s^t + k' v_s stay continuous."""
+    """A factor k(t) on the speed assignment, for pause and continue, start ramps and stops:
+    k goes from ``k_from`` at t0 to ``k_to`` at rest at t0 + T along a C1 smoothstep, so
+    v_s -> k v_s, v_s^rho -> k v_s^rho, v_s^t -> k v_s^t + k' v_s stay continuous. A ramp that
+    replaces one still under way starts with its slope ``rate0`` [1/s] (the cubic Hermite
+    with k'(t0) = rate0, k'(t0 + T) = 0), so k' does not jump either (k is kept >= 0)."""
 
     t0: float = 0.0
     k_from: float = 1.0
     k_to: float = 1.0
     T: float = 0.0
+    rate0: float = 0.0
 
     def eval(self, t: float) -> tuple[float, float]:
         """(k, dk/dt) at time t [s]."""
         if t <= self.t0:
-            return self.k_from, 0.0
+            return self.k_from, self.rate0
         if self.T <= 0.0 or t >= self.t0 + self.T:
             return self.k_to, 0.0
         x = (t - self.t0) / self.T
         d = self.k_to - self.k_from
-        return self.k_from + d * x * x * (3.0 - 2.0 * x), d * 6.0 * x * (1.0 - x) / self.T
+        k = self.k_from + d * x * x * (3.0 - 2.0 * x)
+        kdot = d * 6.0 * x * (1.0 - x) / self.T
+        if self.rate0 != 0.0:
+            u = 1.0 - x
+            k += self.rate0 * self.T * x * u * u
+            kdot += self.rate0 * u * (1.0 - 3.0 * x)
+            if k < 0.0:
+                return 0.0, 0.0
+        return k, kdot
 
 
 @dataclass(frozen=True, slots=True)

@@ -3,9 +3,9 @@ shipped (driven by sim_bridge.rotorpy_runner), the plant of ``fcu --plant-api px
 simulator API on real TCP; a ground station on real UDP takes it up from the ground, along a
 short path and down, and RotorPy's own state says what happened.
 
-The flight is the steps a pilot would take, one function each, so that the start can become
-MAV_CMD_NAV_TAKEOFF once flight modes exist (``take_off``): today it is MAV_CMD_MISSION_START of
-a waypoint mission whose first waypoint is the vehicle on the ground (rotorpy-quadx's).
+The flight is the steps a pilot would take, one function each: MAV_CMD_MISSION_START of
+rotorpy-quadx's waypoint mission with the vehicle on the ground, which takes off first (to
+MIS_TAKEOFF_ALT = the mission's 1.5 m, as PX4 inserts a takeoff), then MAV_CMD_NAV_LAND.
 
 Bounds, measured (``gcs sitl rotorpy-quadx``, docs/robustness.md): RotorPy's position stayed
 within 0.36 m of the flown path (0.05 m horizontally): the vertical part is the paper's
@@ -44,9 +44,9 @@ LANDED_Z_M = 0.02  # RotorPy's ground is z = 0; the firmware disarms at LND_ALT 
 
 
 def take_off(client: VehicleClient) -> None:
-    """Leave the ground. Today: arm and MAV_CMD_MISSION_START of the uploaded mission, whose
-    first waypoint is the vehicle on the ground (retried until the firmware has the
-    simulator's first state: RotorPy takes seconds to import)."""
+    """Leave the ground: arm and MAV_CMD_MISSION_START of the uploaded mission, which takes off
+    first (retried until the firmware has the simulator's first state: RotorPy takes seconds
+    to import)."""
     assert client.arm() == 0, client.statustexts
     end = time.monotonic() + 60.0
     while client.start() != 0:
@@ -79,10 +79,12 @@ def land(client: VehicleClient, timeout: float = 120.0) -> None:
 
 
 def path_distances(sc, x, y, z):
-    """Each position's distance to the mission's flown path (the firmware's spline), and its
-    horizontal part."""
+    """Each position's distance to the flown path (the takeoff's vertical line from the
+    ground, then the mission's spline), and its horizontal part."""
     plan = build_plan(sc.mission_items(), sc.params)
-    P = np.array([plan.path.eval(r)[0] for r in np.linspace(0.0, plan.knots[-1], 3000)])
+    spline = [plan.path.eval(r)[0] for r in np.linspace(0.0, plan.knots[-1], 3000)]
+    climb = [(spline[0][0], spline[0][1], h) for h in np.linspace(0.0, spline[0][2], 300)]
+    P = np.array(climb + spline)
     X = np.column_stack([x, y, z])
     d = np.array([np.min(np.linalg.norm(P - p, axis=1)) for p in X])
     dh = np.array([np.min(np.linalg.norm(P[:, :2] - p[:2], axis=1)) for p in X])

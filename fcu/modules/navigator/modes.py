@@ -147,9 +147,10 @@ def build_leg(spec: LegSpec, start: Vec3, values: Mapping[str, float]) -> Leg | 
                                              _v(values, "MPC_Z_VEL_MAX_UP"),
                                              _v(values, "MPC_Z_VEL_MAX_DN"))
         return Leg(spec, path, _speed(path, cruise, values))
-    # a spline through the points, from the start (which may already be the first point)
+    # a spline through the points, from the start (which may already be the first point:
+    # within MIS_REACH, the start stands for it; see ``approach``)
     pts = list(spec.points)
-    skip = 1 if pts and math.dist(pts[0], start) <= 1e-3 else 0
+    skip = 1 if pts and math.dist(pts[0], start) <= _v(values, "MIS_REACH") + 1e-3 else 0
     path = L.leg_path(start, pts[skip:])
     if path is None:
         return None
@@ -157,6 +158,17 @@ def build_leg(spec: LegSpec, start: Vec3, values: Mapping[str, float]) -> Leg | 
     changes = tuple((i + 1 - skip, v) for i, v in spec.changes)
     knots = tuple(path.knots[i + 1 - skip] for i in range(len(pts)))
     return Leg(spec, path, _speed(path, spec.cruise, values, changes), knots)
+
+
+def approach(spec: LegSpec, start: Vec3, values: Mapping[str, float]) -> list[LegSpec]:
+    """The legs that fly ``spec`` from ``start``: a spline whose first point is farther than
+    MIS_REACH from the start is flown to along a line first (as PX4 flies to a mission's first
+    waypoint), so that the spline is the mission's own and not bent by a short first chord."""
+    if spec.kind != "spline" or not spec.points \
+            or math.dist(spec.points[0], start) <= _v(values, "MIS_REACH") + 1e-3:
+        return [spec]
+    return [LegSpec("line", target=spec.points[0], cruise=spec.cruise, yaw=spec.yaw,
+                    mode=spec.mode, label=f"{spec.label}: to the first"), spec]
 
 
 # -- the modes ------------------------------------------------------------------------------

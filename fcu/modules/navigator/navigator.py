@@ -36,7 +36,7 @@ from fcu.reference.reference import PathReference
 from fcu.reference.spline import MissionSpeed, SplinePath
 
 from .mission import MissionPlan, build_plan
-from .modes import Leg, LegSpec, build_leg
+from .modes import Leg, LegSpec, approach, build_leg
 from .param_path import param_reference, path_flyability, path_verdict, yaw_from_params
 
 LAND_TOUCH_M = 0.02  # a landing has touched down within this of LND_ALT [m]
@@ -189,8 +189,9 @@ class Navigator:
         joins the reference where it is; a hold or wait only turns the heading."""
         self.switch_at = None
         while self.queue:
-            spec = self.queue.pop(0)
             p, d1, d2 = self.reference.geometry(rho, t)
+            spec, *first = approach(self.queue.pop(0), p, self.values)
+            self.queue[:0] = first
             leg = build_leg(spec, p, self.values)
             turn = yaw_turn(t, self.reference.yaw.eval(t), spec.yaw,
                             math.radians(self.values["MPC_YAWRAUTO_MAX"]))
@@ -246,7 +247,7 @@ class Navigator:
             return
         if self.done or not self._leg_complete(rho, t, r):
             return
-        if self.leg is not None and self.leg.spec.kind != "spline":
+        if self.leg is not None:  # its items (a spline's last point: here, not in track)
             self._reached_all(self.leg.spec)
         if self.queue and self.leg is not None and self.leg.path is None:  # after a wait
             self._next_leg(rho, t)
@@ -270,8 +271,9 @@ class Navigator:
     # -- pause, continue, stop ----------------------------------------------------------
     def _ramp_to(self, t: float, k_to: float, T: float | None = None) -> None:
         sc = self.reference_scale()
-        k_now = sc.eval(t)[0] if sc is not None else 1.0
-        self.scale = SpeedScale(t, k_now, k_to, self.values["SPD_RAMP_T"] if T is None else T)
+        k_now, rate = sc.eval(t) if sc is not None else (1.0, 0.0)
+        self.scale = SpeedScale(t, k_now, k_to, self.values["SPD_RAMP_T"] if T is None else T,
+                                rate)
         self.reference = self.reference.with_scale(self.scale)  # type: ignore[attr-defined]
 
     def pause(self, t: float) -> None:
