@@ -34,7 +34,7 @@ MAV_STATE_CRITICAL, until states arrive again ("plant link back: continuing"). N
 ground station for --gcs-timeout seconds (wall in real time, firmware clock = simulated time in
 lockstep) while a maneuver runs triggers --gcs-loss-action: continue, hold (pause: v_s ramps to
 zero, the vehicle holds on the path until MAV_CMD_DO_PAUSE_CONTINUE) or land (as
-MAV_CMD_NAV_LAND: hold the path point and descend at LND_SPEED to LND_ALT, disarm on
+MAV_CMD_NAV_LAND: stop on the path, descend straight down, disarm COM_DISARM_LAND after
 touchdown; fcu.modules.core.FirmwareCore.land).
 
 Each maneuver is logged onboard (fcu.modules.logger) into --log-dir. On SIGTERM/SIGINT the firmware

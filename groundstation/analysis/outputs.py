@@ -44,8 +44,10 @@ def print_summary(s: dict, wall: float, out: Path, stream=sys.stdout,
         f"flew {s['t_end']:g} s in {wall:.2f} s wall time, real-time factor {rtf:.1f}x",
         f"final m_hat           {s['m_hat_final']:.4f} kg{mt}" + (
             f" at t = {s['until']:g} s" if "until" in s else ""),
-        f"after t >= {s['transient']:g} s" + (
-            f" until t <= {s['until']:g} s (the landing left out):" if "until" in s else ":"),
+        (f"after t >= {s['transient']:g} s" + (
+            f" until t <= {s['until']:g} s (the landing left out):" if "until" in s else ":"))
+        if s["t_end"] >= s["transient"] else
+        f"the flight ended before the transient (t = {s['transient']:g} s); its last row:",
         f"  position error |r - r_d|     rms {s['pos_err_rms']:.4g} m, max {s['pos_err_max']:.4g} m"
         f", final |r~|^2 {s['pos_err_sq_final']:.4g} m^2",
         f"  attitude error |eta - eta_d| rms {s['att_err_rms']:.4g} rad, max "

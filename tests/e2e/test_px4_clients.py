@@ -17,82 +17,36 @@ These tests need the real ports 14550 and 14540 free on this machine; they say s
 from __future__ import annotations
 
 import hashlib
-import os
 import re
-import select
-import signal
 import socket
-import subprocess
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
-from pathlib import Path
+from collections.abc import Iterator
 
 import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
-from tests.harness.stack import GCS, PY, ROOT, env, free_ports, stop, wait_for
+from tests.harness.px4_clients import (
+    EXAMPLES,
+    HARNESS,
+    HOME_LAT,
+    HOME_LON,
+    QGC_PORT,
+    Served,
+    printed_all,
+    run_mavsdk,
+    serve,
+)
 
 pytest.importorskip("mavsdk", reason="MAVSDK-Python (pip install 'mavsdk<4'), a test extra")
 
-EXAMPLES = ROOT / "tests" / "third_party" / "mavsdk-python-examples"
-HEALTH = ROOT / "tests" / "harness" / "mavsdk_health.py"
-QGC_PORT, MAVSDK_PORT = 14550, 14540  # where PX4 SITL's instance 0 sends
-
-HOME_LAT, HOME_LON = 47.397742, 8.545594  # HOME_LAT_E7 / HOME_LON_E7 defaults [deg]
-
-
-def _port_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("0.0.0.0", port))
-        except OSError:
-            return False
-    return True
-
-
-@dataclass
-class Served:
-    """``gcs sitl ground --realtime --serve`` running; ``gcs`` is its firmware's local port."""
-
-    proc: subprocess.Popen
-    gcs: int
-    out: Path
-
-    def gcs_cmd(self, *args: str, timeout: float = 20.0) -> subprocess.CompletedProcess:
-        return subprocess.run([*GCS, *args, "--connect", f"127.0.0.1:{self.gcs}"],
-                              capture_output=True, text=True, timeout=timeout, env=env())
+HEALTH = HARNESS / "mavsdk_health.py"
 
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
-    busy = [p for p in (QGC_PORT, MAVSDK_PORT) if not _port_free(p)]
-    if busy:
-        pytest.fail(f"UDP port(s) {busy} are held by another program on this machine; these "
-                    "tests listen there as QGroundControl and MAVSDK do")
-    out = tmp_path_factory.mktemp("served")
-    plant, gcs, api = free_ports(3)
-    err = open(out / "gcs.err", "w")
-    proc = subprocess.Popen(
-        [*GCS, "sitl", "ground", "--realtime", "--serve", "--out", str(out / "run"),
-         "--plant-port", str(plant), "--gcs-local-port", str(gcs), "--api-local-port", str(api)],
-        stdout=subprocess.PIPE, stderr=err, text=True, env=env())
-    try:
-        up = wait_for(lambda: "gcs: serving" in (out / "gcs.err").read_text()
-                      or proc.poll() is not None, timeout=60.0, step=0.1)
-        assert up and proc.poll() is None, (out / "gcs.err").read_text()
-        yield Served(proc, gcs, out)
-    finally:
-        proc.send_signal(signal.SIGINT)  # Ctrl-C: the served flight ends as the user ends it
-        try:
-            rc = proc.wait(timeout=30.0)
-        finally:
-            stop(proc)
-            err.close()
-    text = (out / "gcs.err").read_text() + (proc.stdout.read() if proc.stdout else "")
-    assert rc == 0, text
-    assert "served ground" in text, text
+    with serve(tmp_path_factory.mktemp("served")) as s:
+        yield s
 
 
 # -- QGroundControl's side: listen on 14550, send nothing ------------------------------------
@@ -139,50 +93,11 @@ def test_examples_are_verbatim() -> None:
         assert hashlib.sha256((EXAMPLES / name).read_bytes()).hexdigest() == digest, name
 
 
-def _mavsdk(script: Path, done: Callable[[str], bool], timeout: float = 60.0) -> str:
-    """Run a MAVSDK-Python script unchanged (its own session, unbuffered output) until ``done``
-    holds for what it printed, or it ends, or ``timeout`` s; then stop it and its
-    mavsdk_server (SIGINT, SIGKILL) and wait until 14540 is free again. What it printed."""
-    e = env()
-    e["PYTHONUNBUFFERED"] = "1"
-    proc = subprocess.Popen([PY, str(script)], cwd=script.parent, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, env=e, start_new_session=True)
-    text = b""
-    deadline = time.monotonic() + timeout
-    try:
-        while time.monotonic() < deadline and not done(text.decode(errors="replace")):
-            ready, _, _ = select.select([proc.stdout], [], [], 0.2)
-            if ready:
-                chunk = os.read(proc.stdout.fileno(), 65536)
-                if not chunk:  # it ended
-                    break
-                text += chunk
-    finally:
-        for sig in (signal.SIGINT, signal.SIGKILL):
-            try:
-                os.killpg(proc.pid, sig)
-            except ProcessLookupError:
-                break
-            try:
-                proc.wait(timeout=5.0)
-                break
-            except subprocess.TimeoutExpired:
-                continue
-        proc.wait(timeout=5.0)
-        assert wait_for(lambda: _port_free(MAVSDK_PORT), timeout=10.0), \
-            "mavsdk_server still holds 14540"
-    return text.decode(errors="replace")
-
-
-def _all(*patterns: str) -> Callable[[str], bool]:
-    return lambda text: all(re.search(p, text) for p in patterns)
-
-
 def test_mavsdk_telemetry(served: Served) -> None:
     """telemetry.py: position at home on the ground, a 3D fix, not in the air, a full battery
     (PX4 SITL shows the same; before issue 12 it printed only ``Battery: -1.0``)."""
-    text = _mavsdk(EXAMPLES / "telemetry.py",
-                   _all(r"Battery: \S+", r"GPS info: .*FIX_3D", r"In air: \S+",
+    text = run_mavsdk(EXAMPLES / "telemetry.py",
+                   printed_all(r"Battery: \S+", r"GPS info: .*FIX_3D", r"In air: \S+",
                         r"Position: \[latitude_deg: \S+"))
     batt = [float(x) for x in re.findall(r"Battery: (\S+)", text)]
     assert batt and all(99.0 <= b <= 100.0 for b in batt), text
@@ -199,7 +114,7 @@ def test_mavsdk_telemetry(served: Served) -> None:
 
 def test_mavsdk_firmware_version(served: Served) -> None:
     from importlib.metadata import version
-    text = _mavsdk(EXAMPLES / "firmware_version.py", lambda t: "flight_sw_major" in t)
+    text = run_mavsdk(EXAMPLES / "firmware_version.py", lambda t: "flight_sw_major" in t)
     assert "-- Connected to drone!" in text
     major, minor, patch = (int(x) for x in version("maneuver-sitl").split(".")[:3])
     assert (f"flight_sw_major: {major}, flight_sw_minor: {minor}, flight_sw_patch: {patch}"
@@ -209,14 +124,14 @@ def test_mavsdk_firmware_version(served: Served) -> None:
 
 def test_mavsdk_all_params(served: Served) -> None:
     from fcu import params as ptable
-    text = _mavsdk(EXAMPLES / "all_params.py", lambda t: False, timeout=90.0)  # it ends itself
+    text = run_mavsdk(EXAMPLES / "all_params.py", lambda t: False, timeout=90.0)  # it ends itself
     printed = dict(re.findall(r"^([A-Z][A-Z0-9_]+): (\S+)$", text, re.M))
     assert set(printed) == set(ptable.BY_NAME), set(ptable.BY_NAME) ^ set(printed)
     assert int(printed["BAT1_N_CELLS"]) == 4  # an INT32 parameter, as an int
 
 
 def test_mavsdk_flight_mode(served: Served) -> None:
-    text = _mavsdk(EXAMPLES / "telemetry_flight_mode.py", _all(r"FlightMode: \S+"))
+    text = run_mavsdk(EXAMPLES / "telemetry_flight_mode.py", printed_all(r"FlightMode: \S+"))
     assert "-- Connected to drone!" in text
     assert re.findall(r"FlightMode: (\S+)", text)[0] == "HOLD", text
 
@@ -233,7 +148,7 @@ def test_mavsdk_armed_and_in_air_while_gcs_arms(served: Served) -> None:
 
     armed = [False]
     try:
-        text = _mavsdk(EXAMPLES / "telemetry_is_armed_is_in_air.py", armed_after_arming)
+        text = run_mavsdk(EXAMPLES / "telemetry_is_armed_is_in_air.py", armed_after_arming)
     finally:
         r = served.gcs_cmd("disarm")
     assert r.returncode == 0, r.stdout + r.stderr
@@ -242,7 +157,7 @@ def test_mavsdk_armed_and_in_air_while_gcs_arms(served: Served) -> None:
 
 def test_mavsdk_health(served: Served) -> None:
     """MAVSDK's health(): global and local position, home position and armable, as PX4 SITL."""
-    text = _mavsdk(HEALTH, lambda t: "HEALTH OK" in t)
+    text = run_mavsdk(HEALTH, lambda t: "HEALTH OK" in t)
     assert "HEALTH OK" in text, text
 
 

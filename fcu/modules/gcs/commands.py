@@ -295,8 +295,10 @@ class CommandDispatcher:
                                    "(AUTO.LOITER, AUTO.MISSION, AUTO.TAKEOFF, AUTO.LAND, "
                                    "AUTO.RTL, OFFBOARD)", M.MAV_RESULT_UNSUPPORTED)
         core = self.target.core
-        if mode is core.mode and (core.running or mode is FlightMode.HOLD):
-            return Outcome.ok(f"already in {name}")
+        moving = core.running and not core.navigator.holding  # e.g. a goto under way
+        if mode is core.mode and (core.running or mode is FlightMode.HOLD) \
+                and not (mode is FlightMode.HOLD and moving):
+            return Outcome.ok(f"already in {name}")  # (AUTO.LOITER during a goto stops it)
         return self._flying(lambda: core.set_mode(mode), f"mode {name}")
 
     def _set_home(self, cmd: Command, link: Link) -> Outcome:

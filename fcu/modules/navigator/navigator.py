@@ -264,6 +264,14 @@ class Navigator:
         return self.leg is not None and self.leg.spec.kind == "land"
 
     @property
+    def holding(self) -> bool:
+        """The legs hold the vehicle where it is: ran out, or a hold leg with nothing after."""
+        if self.done:
+            return True
+        return (self.switch_at is None and not self.queue and self.leg is not None
+                and self.leg.spec.kind == "hold")
+
+    @property
     def on_legs(self) -> bool:
         """The flight flies legs (a mode), not the maneuver's path."""
         return self.leg is not None or self.switch_at is not None
