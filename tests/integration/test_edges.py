@@ -16,7 +16,7 @@ from fcu.mavlink.link import UdpLink
 from fcu.modules.gcs.links import STREAM_BUDGET, STREAM_BURST
 from groundstation.client.upload import upload_scenario
 from groundstation.client.vehicle import ClientError, VehicleClient
-from groundstation.launcher import Ports, ProcessDied
+from groundstation.launcher import Ports, ProcessDied, port_in_use
 from groundstation.sitl import Flight, Stack
 from sim_bridge.scenario import load_scenario
 from tests.harness.stack import (
@@ -53,6 +53,31 @@ def test_gcs_sitl_refuses_a_busy_port_before_it_starts_anything(tmp_path):
             holder.recv(65535)
     finally:
         holder.close()
+
+
+def test_a_tcp_plant_port_in_time_wait_is_free_a_listening_one_is_not():
+    """PX4's simulator API listens on TCP: right after a run its port is in TIME_WAIT, which a
+    new listener (SO_REUSEADDR, as pymavlink's tcpin) may bind; a second `gcs sitl
+    rotorpy-quadx` was refused for it ("--plant-port 4560 is in use")."""
+    listener = socket.socket()
+    listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    listener.bind(("127.0.0.1", 0))
+    listener.listen()
+    port = listener.getsockname()[1]
+    assert port_in_use(port, tcp=True)  # a simulator listens there
+    client = socket.create_connection(("127.0.0.1", port))
+    conn, _ = listener.accept()
+    conn.close()  # the listening side closes first: its end of the connection is in TIME_WAIT
+    listener.close()
+    client.close()
+    time.sleep(0.05)
+    plain = socket.socket()
+    try:
+        with pytest.raises(OSError):  # the port is held by TIME_WAIT for a plain bind ...
+            plain.bind(("127.0.0.1", port))
+    finally:
+        plain.close()
+    assert port_in_use(port, tcp=True) is None  # ... not for the listener that will bind it
 
 
 def test_the_launcher_refuses_a_vehicle_it_did_not_start(tmp_path):

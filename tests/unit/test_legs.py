@@ -195,3 +195,29 @@ def test_leg_path_merges_near_points_and_has_nothing_to_fly_at_the_start():
     assert p is not None and len(p.waypoints) == 2 and p.waypoints[-1] == (4.0, 2.0, 3.0)
     spline = L.leg_path(a, [(4.0, 2.0, 3.0), (4.0, 6.0, 3.0)])
     assert spline is not None and spline.length > 7.0 - 1e-9
+
+
+@settings(max_examples=200, deadline=None)
+@given(k0=st.floats(0.0, 1.0), rate=st.floats(-2.0, 2.0), k1=st.sampled_from([0.0, 1.0]),
+       T=st.floats(0.5, 5.0))
+def test_a_ramp_that_replaces_one_under_way_starts_with_its_slope(k0, rate, k1, T):
+    """SpeedScale with rate0 (a stop during a start ramp, a continue during a pause): k and
+    k' continuous at the switch, at rest on k_to at the end, never negative, and k' is k's
+    slope throughout."""
+    s = SpeedScale(1.0, k0, k1, T, rate)
+    assert s.eval(1.0) == (k0, rate)
+    k, kdot = s.eval(1.0 + 1e-7)
+    if k > 1e-6:  # (where the Hermite would go below zero, k is held at 0)
+        assert k == pytest.approx(k0, abs=1e-6) and kdot == pytest.approx(rate, abs=1e-5)
+    assert s.eval(1.0 + T) == (k1, 0.0)
+    h = 1e-6
+    for i in range(1, 40):
+        t = 1.0 + T * i / 40
+        k, kdot = s.eval(t)
+        assert k >= 0.0
+        if k > 1e-3:
+            fd = (s.eval(t + h)[0] - s.eval(t - h)[0]) / (2 * h)
+            assert kdot == pytest.approx(fd, abs=1e-4)
+    x = 0.3  # without rate0: the smoothstep
+    assert SpeedScale(1.0, k0, k1, T).eval(1.0 + x * T)[0] == pytest.approx(
+        k0 + (k1 - k0) * x * x * (3.0 - 2.0 * x))

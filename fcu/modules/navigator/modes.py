@@ -168,7 +168,7 @@ def approach(spec: LegSpec, start: Vec3, values: Mapping[str, float]) -> list[Le
             or math.dist(spec.points[0], start) <= _v(values, "MIS_REACH") + 1e-3:
         return [spec]
     return [LegSpec("line", target=spec.points[0], cruise=spec.cruise, yaw=spec.yaw,
-                    mode=spec.mode, label=f"{spec.label}: to the first"), spec]
+                    mode=spec.mode, label=f"{spec.label}: to the first waypoint"), spec]
 
 
 # -- the modes ------------------------------------------------------------------------------
