@@ -390,9 +390,9 @@ def _report(f: Flight, res: dict, transient: float, total: float, several: bool)
           f"{flown / res['wall']:.1f}x ({total:.1f} s in all)")
     if f.sc.simulator == "rotorpy":
         print(f"sitl: {res['plant_exit']}; RotorPy's own state in {f.out / ROTORPY_STATE}")
-        landed = [t for t in res["statustexts"] if t.startswith("landed at")]
-        if landed:
-            print(f"sitl: {landed[-1]}")
+    landed = [t for t in res["statustexts"] if t.startswith("landed at")]
+    if landed:  # a landing after the duration (end = "land") or by a client of a served flight
+        print(f"sitl: {landed[-1]}")
     if f.options is not None and f.options.faults:  # what was injected and counted
         print(f"sitl: {res['bridge_exit']}")
         print(f"sitl: {res['fcu_exit']}")

@@ -14,8 +14,9 @@ from pymavlink.dialects.v20 import common as M
 
 from fcu.frames import ned_to_enu
 from fcu.mavlink import px4_modes
+from groundstation.analysis.telemetry import read_csv
 from groundstation.client.vehicle import VehicleClient
-from tests.harness.stack import ARMED, flying_stack
+from tests.harness.stack import ARMED, ROOT, flying_stack, free_ports, port_args, run_gcs
 
 # lockstep paced at 4x real time: free-running, the plant flies a mode's whole leg while one gcs
 # process starts (and HEARTBEAT comes at 1 Hz wall)
@@ -110,3 +111,57 @@ def test_gcs_land_from_a_takeoff_disarms_after_touchdown(tmp_path):
         assert any("disarmed 1 s after landing" in t for t in texts), texts
         hb = fw.heartbeat()
         assert not hb.base_mode & ARMED and hb.system_status == M.MAV_STATE_STANDBY
+
+
+GROUND_MISSION = """
+[mission]
+speed = 5.0
+speed_max = 12.0
+waypoints = [{ x = 0.0, y = 0.0, z = 3.0 }, { x = 15.0, y = 0.0, z = 3.0 },
+             { x = 15.0, y = 15.0, z = 5.0 }]
+
+[run]
+end = "land"
+duration = 25.0
+rate = 250.0
+"""
+
+
+def test_a_mission_from_the_ground_in_lockstep_is_deterministic(tmp_path):
+    """``gcs sitl`` of the ground vehicle with a mission, free-running lockstep, twice: the
+    inserted takeoff, the waypoints, the hold at the last one, the landing after the duration
+    and the disarm; the same telemetry rows both times until the landing command, and r_d(t)
+    with bounded jerk
+    through every switch (from the onboard log, one row per 4 ms step)."""
+    ground = (ROOT / "sim_bridge" / "scenarios" / "ground.toml").read_text()
+    head = ground[:ground.index("[mission]")].replace('name = "ground"', 'name = "ground-mission"')
+    scenario = tmp_path / "ground-mission.toml"
+    scenario.write_text(head + GROUND_MISSION)
+    outs = []
+    for run in ("a", "b"):
+        out = tmp_path / run
+        r = run_gcs("sitl", str(scenario), "--out", str(out), *port_args(free_ports(3)),
+                    timeout=240)
+        assert r.returncode == 0, r.stdout + r.stderr
+        outs.append(out)
+        assert "sitl: landed at" in r.stdout, r.stdout
+    # deterministic up to the duration (the landing then begins when the ground station,
+    # which runs on the wall clock, sees the maneuver time pass it)
+    a, b = ([ln for ln in (o / "telemetry.csv").read_text().splitlines()[1:]
+             if float(ln.split(",", 1)[0]) <= 25.0] for o in outs)
+    assert len(a) == 25 * 250 + 1 and a == b
+    cols = read_csv(outs[0] / "telemetry.csv")
+    t, x, y, z = cols["t"], cols["x"], cols["y"], cols["z"]
+    pts, rd = list(zip(x, y, z)), list(zip(cols["x_d"], cols["y_d"], cols["z_d"]))
+    for wp in ((0.0, 0.0, 3.0), (15.0, 0.0, 3.0), (15.0, 15.0, 5.0)):
+        assert min(math.dist(p, wp) for p in rd) <= 0.1, wp  # the reference: within MIS_REACH
+        assert min(math.dist(p, wp) for p in pts) < 0.5, wp  # the vehicle, at 5 m/s
+    assert math.hypot(x[-1] - 15.0, y[-1] - 15.0) < 0.3 and z[-1] < 0.05  # landed there
+    dt, jerk = 0.004, 0.0
+    for k in range(len(t) - 3):
+        if abs(t[k + 3] - t[k] - 3 * dt) > 1e-6:  # a gap in the rows
+            continue
+        j = [(rd[k + 3][i] - 3 * rd[k + 2][i] + 3 * rd[k + 1][i] - rd[k][i]) / dt ** 3
+             for i in range(3)]
+        jerk = max(jerk, math.hypot(*j))
+    assert jerk < 30.0, jerk
