@@ -175,8 +175,8 @@ def test_offboard_velocity_ned(tmp_path):
 
 
 def test_return_to_launch(tmp_path):
-    """action.return_to_launch() after a goto 30 m north, 5 m up, with RTL_RETURN_ALT = 10 m
-    set over MAVSDK's param plugin: climb to 10 m, home, land, disarm."""
+    """action.return_to_launch() after a goto 15 m north, 4 m up, with RTL_RETURN_ALT = 6 m
+    set over MAVSDK's param plugin: climb to 6 m, home, land, disarm."""
     text, track = fly(tmp_path, HARNESS / "mavsdk_rtl.py",
                          lambda text, _: "-- Landed, disarmed" in text, timeout=150.0)
     modes = re.findall(r"Flight mode: (\S+)", text)
@@ -185,5 +185,5 @@ def test_return_to_launch(tmp_path):
     landed = re.search(r"-- Landed, disarmed, (\S+) m north of home, (\S+) m above it", text)
     assert landed, text
     assert abs(float(landed.group(1))) < 0.5 and abs(float(landed.group(2))) < 0.1
-    assert near(track, (0.0, 30.0, 5.0)) < 1.0
-    assert max(track["z"]) == pytest.approx(10.0, abs=0.5)
+    assert near(track, (0.0, 15.0, 4.0)) < 1.0
+    assert max(track["z"]) == pytest.approx(6.0, abs=0.3)

@@ -85,6 +85,8 @@ def test_gcs_flies_the_modes_in_lockstep(tmp_path):
         assert abs(w.r[1] - y) < 0.5 and w.r[1] > -150.0  # it holds, far from the target
         assert abs(w.r[2] - 6.0) < 0.3
 
+        ok(fw.gcs("param", "set", "RTL_RETURN_ALT", "8"))  # (the ground scenario's: 30 m)
+        ok(fw.gcs("param", "set", "RTL_DESCEND_ALT", "8"))
         ok(fw.gcs("mode", "rtl"))
         w.until(lambda: w.mode == "AUTO.RTL")
         w.until(lambda: not w.armed, timeout=120.0)

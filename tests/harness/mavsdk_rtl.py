@@ -1,6 +1,6 @@
 """A MAVSDK-Python client run as its own process by tests/e2e/test_mavsdk_flights.py, written as
 MAVSDK's examples are (none of them returns to launch): connect on ``udpin://0.0.0.0:14540``
-(or argv[1]), set RTL_RETURN_ALT and RTL_DESCEND_ALT to 10 m, arm, take off, fly 30 m north
+(or argv[1]), set RTL_RETURN_ALT and RTL_DESCEND_ALT to 6 m, arm, take off, fly 15 m north
 with ``goto_location``, then ``action.return_to_launch()`` and wait until the vehicle has
 landed and disarmed. It prints each step, the flight modes it sees and ``-- Landed,
 disarmed`` at the end."""
@@ -36,18 +36,18 @@ async def run(address: str) -> None:
     home = await first(drone.telemetry.home())
     modes = asyncio.ensure_future(print_flight_mode(drone))
 
-    # a return at 10 m, descending from 10 m (as a user sets them before flying)
-    await drone.param.set_param_float("RTL_RETURN_ALT", 10.0)
-    await drone.param.set_param_float("RTL_DESCEND_ALT", 10.0)
+    # a return at 6 m, descending from there (as a user sets them before flying)
+    await drone.param.set_param_float("RTL_RETURN_ALT", 6.0)
+    await drone.param.set_param_float("RTL_DESCEND_ALT", 6.0)
     print("-- Arming", flush=True)
     await drone.action.arm()
     print("-- Taking off", flush=True)
     await drone.action.takeoff()
     await first(drone.telemetry.position(), lambda p: p.relative_altitude_m > 2.0)
 
-    lat = home.latitude_deg + 30.0 / 111_320.0  # 30 m north
-    print("-- Going 30 m north", flush=True)
-    await drone.action.goto_location(lat, home.longitude_deg, home.absolute_altitude_m + 5.0,
+    lat = home.latitude_deg + 15.0 / 111_320.0  # 15 m north
+    print("-- Going 15 m north", flush=True)
+    await drone.action.goto_location(lat, home.longitude_deg, home.absolute_altitude_m + 4.0,
                                      0.0)
     await first(drone.telemetry.position(),
                 lambda p: abs(p.latitude_deg - lat) * 111_320.0 < 1.0)
