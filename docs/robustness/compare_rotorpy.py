@@ -5,7 +5,8 @@ project's rotor plant.
     gcs simulate docs/robustness/rotorpy-quadx-own.toml --out B      (this plant: B/telemetry.csv)
     python docs/robustness/compare_rotorpy.py A B
 
-Prints RotorPy's largest distance to the flown path (the firmware's mission spline) and its
+Prints RotorPy's largest distance to the flown path (the takeoff, then the firmware's mission
+spline) and its
 horizontal part over the mission (lift-off to lift-off + duration), and the largest distance
 between the two simulators' positions, their times aligned at lift-off (z > 5 cm).
 """
@@ -32,7 +33,10 @@ def main(rotorpy_dir: str, own_dir: str) -> None:
     i0 = int(np.argmax(X[:, 2] > 0.05))
     mission = (t >= t[i0]) & (t <= t[i0] + sc.duration)
     plan = build_plan(sc.mission_items(), sc.params)
-    P = np.array([plan.path.eval(r)[0] for r in np.linspace(0.0, plan.knots[-1], 3000)])
+    # the flown path: the takeoff's vertical line from the ground, then the mission's spline
+    spline = [plan.path.eval(r)[0] for r in np.linspace(0.0, plan.knots[-1], 3000)]
+    climb = [(spline[0][0], spline[0][1], h) for h in np.linspace(0.0, spline[0][2], 300)]
+    P = np.array(climb + spline)
     d = [np.min(np.linalg.norm(P - p, axis=1)) for p in X[mission]]
     dh = [np.min(np.linalg.norm(P[:, :2] - p[:2], axis=1)) for p in X[mission]]
     print(f"RotorPy: distance to the flown path max {max(d):.3f} m, horizontal max "

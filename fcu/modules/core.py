@@ -178,6 +178,12 @@ class FirmwareCore:
         return self.commander.status(None if m is None else m.r[2], self.values["LND_ALT"],
                                      self.landing)
 
+    def locate(self, m: Measurement) -> None:
+        """The plant's state before the first step, so that a start knows where the vehicle
+        is (on the ground: a mission takes off first), as in SITL, where states arrive before
+        the start command. ``gcs simulate`` calls it; step() keeps it up to date."""
+        self.meas = m
+
     def on_ground(self) -> bool:
         """The vehicle is on the ground (within ON_GROUND_MARGIN_M of LND_ALT)."""
         m = self.meas

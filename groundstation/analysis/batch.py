@@ -14,7 +14,8 @@ A vehicle is lost by groundstation.analysis.failures' rules, as ``simulate.fly``
 it is frozen there (its numbers are those of the rows it flew) and taken out of the arrays, the
 others go on.
 
-What batches: scenarios without a waypoint mission (a spline flies alone), at the same rate and
+What batches: scenarios of the rigid body without drag or wind (the plant this module integrates)
+and without a waypoint mission (a spline flies alone), at the same rate and
 duration, whose path terms use the same functions slot by slot and the same speed mode
 (``batch_key``); every other value may differ from vehicle to vehicle. A batched vehicle's
 numbers agree with the same vehicle flown alone to rounding (fcu.xp: numpy's tan, arcsin, arctan,
@@ -49,8 +50,11 @@ MIN_BATCH = 16
 
 
 def batchable(sc: Scenario) -> bool:
-    """True if the scenario can fly in a batch (no waypoint mission)."""
-    return not sc.waypoints
+    """True if the scenario can fly in a batch: no waypoint mission, and the plant the batch
+    integrates (sim_bridge.plant's rigid body (2.1)): no rotor model, no body drag, no wind.
+    The others fly one by one (groundstation.analysis.simulate, sim_bridge.model)."""
+    return (not sc.waypoints and sc.vehicle.model == "rigid" and not sc.vehicle.dragged
+            and sc.wind is None)
 
 
 def batch_key(sc: Scenario, duration: float, rate: float) -> tuple:

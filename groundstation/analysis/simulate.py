@@ -62,6 +62,7 @@ def fly(sc: Scenario, duration: float, rate: float, substeps: int = 1) -> Flown:
 
 def _core(sc: Scenario, rate: float, rows: list[Row]) -> FirmwareCore:
     core = FirmwareCore(sc.params, rate, log_row=rows.append)
+    core.locate(sc.initial.measurement())  # as in SITL: where it is before the start
     if sc.waypoints:
         plan = build_plan(sc.mission_items(), sc.params)
         if isinstance(plan, str):  # load_scenario checked it already

@@ -8,7 +8,7 @@ rotorpy-quadx's waypoint mission with the vehicle on the ground, which takes off
 MIS_TAKEOFF_ALT = the mission's 1.5 m, as PX4 inserts a takeoff), then MAV_CMD_NAV_LAND.
 
 Bounds, measured (``gcs sitl rotorpy-quadx``, docs/robustness.md): RotorPy's position stayed
-within 0.36 m of the flown path (0.05 m horizontally): the vertical part is the paper's
+within 0.375 m of the flown path (0.04 m horizontally): the vertical part is the paper's
 sigma-modification offset, g / (c1 g^2 m^2 + 1 + c1 c2) = 0.39 m above the path in a hover of
 this 1 kg vehicle with the paper's gains. The test allows 0.45 m and 0.15 m horizontally.
 """
@@ -38,8 +38,8 @@ from tests.harness.stack import (
     stop,
 )
 
-PATH_BOUND_M = 0.45  # RotorPy's distance to the flown path (measured 0.36 m)
-HORIZONTAL_BOUND_M = 0.15  # its horizontal part (measured 0.05 m)
+PATH_BOUND_M = 0.45  # RotorPy's distance to the flown path (measured 0.375 m)
+HORIZONTAL_BOUND_M = 0.15  # its horizontal part (measured 0.04 m)
 LANDED_Z_M = 0.02  # RotorPy's ground is z = 0; the firmware disarms at LND_ALT + 0.02 m
 
 

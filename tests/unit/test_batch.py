@@ -101,6 +101,23 @@ def test_campaign_rows_batched_equal_rows_alone_and_a_mission_falls_back():
             {k: v for k, v in alone.items() if k != "wall_s"}
 
 
+def test_only_the_rigid_body_without_drag_or_wind_and_without_a_mission_batches():
+    """The batch integrates sim_bridge.plant's rigid body alone: a rotor plant, drag or wind
+    fly one by one (before, a campaign of paper-rotors or hover-wind flew the rigid body)."""
+    assert B.batchable(load_scenario("paper"))
+    for name in ("paper-rotors", "hover-wind", "square", "rotorpy-quadx"):
+        assert not B.batchable(load_scenario(name)), name
+    sc = load_scenario("hover-wind")
+    spec = parse_spec({"scenario": "hover-wind", "runs": 2, "override": {"run.duration": 0.5},
+                       "vary": {"vehicle.m": {"uniform": [1.9, 2.1]}}}, "w.toml", Path("."))
+    ts = tasks(spec, [0, 1])
+    assert sc.wind is not None
+    for t, row in zip(ts, run_tasks(ts, min_batch=2)):  # flown alone: the same rows
+        alone = run_task(t)
+        assert {k: v for k, v in row.items() if k != "wall_s"} == \
+            {k: v for k, v in alone.items() if k != "wall_s"}
+
+
 @settings(max_examples=40, deadline=None)
 @given(data=st.data())
 def test_the_law_on_arrays_is_the_law_on_each_float(data):

@@ -214,7 +214,7 @@ def test_a_ramp_that_replaces_one_under_way_starts_with_its_slope(k0, rate, k1, 
     for i in range(1, 40):
         t = 1.0 + T * i / 40
         k, kdot = s.eval(t)
-        assert k >= 0.0
+        assert k >= -1e-15  # (the smoothstep from k0 to 0 may round to -0.5 ulp)
         if k > 1e-3:
             fd = (s.eval(t + h)[0] - s.eval(t - h)[0]) / (2 * h)
             assert kdot == pytest.approx(fd, abs=1e-4)

@@ -33,3 +33,17 @@ def test_paper_headline_behaviour():
     assert s["att_err_max"] < 0.005
     m0 = abs(cols["m_hat"][0] - 2.0)
     assert m0 > 0.7  # it starts far away (k_hat(0) = 0.8, m_hat = 1.25) and earns the mass
+
+
+def test_a_mission_from_the_ground_takes_off_first_as_in_sitl():
+    """A scenario on the ground with a mission: simulate's start knows where the vehicle is (as
+    the firmware in SITL does, which has the plant's state before the start), so the mission
+    takes off straight up first instead of jumping to its first waypoint."""
+    from tests.harness.stack import ROOT
+    sc = load_scenario(str(ROOT / "docs" / "robustness" / "rotorpy-quadx-own.toml"))
+    rows, _ = run_closed_loop(sc, 6.0, sc.rate)
+    col = {c: i for i, c in enumerate(COLUMNS)}
+    assert rows[0][col["z_d"]] == pytest.approx(0.0, abs=1e-9)  # r_d starts on the ground
+    climb = [r for r in rows if r[col["z_d"]] < 1.3]
+    assert all(abs(r[col["x_d"]]) < 1e-9 and abs(r[col["y_d"]]) < 1e-9 for r in climb)
+    assert max(r[col["z"]] for r in rows) > 1.2
