@@ -87,7 +87,7 @@ class WatchState:
             att_err = math.sqrt(sum(x * x for x in d))
         states = {1: "not started", 2: "active", 3: "paused", 4: "complete"}
         if self.mission is None or self.mission[1] in (0, 65535):
-            mission = "none (parameter path)"
+            mission = "none"  # (the PTH_ path, or a mode: the state says which)
         else:
             seq, total, st = self.mission
             mission = f"item {seq} of {total}, {states.get(st, '-')}"
