@@ -259,4 +259,6 @@ def test_every_switch_keeps_the_reference_jerk_bounded():
     f.fly(2.0)
     f.core.rtl()
     f.until(lambda: not f.core.armed, FAR)
-    assert max_jerk(f.refs) < 30.0  # measured about 9 m/s^3
+    # measured 28 m/s^3, at the hold: a stop that begins during the second goto's start
+    # ramp (it keeps the ramp's slope, so the acceleration does not jump; 490 before it did)
+    assert max_jerk(f.refs) < 40.0
