@@ -28,7 +28,7 @@ from pymavlink.dialects.v20 import common as M
 
 from fcu.frames import enu_to_geodetic
 from fcu.mavlink import px4_modes
-from fcu.platform.argtypes import parse_float
+from fcu.platform.argtypes import number
 from groundstation.client.vehicle import VehicleClient, result_name
 from groundstation.errors import UsageError
 from groundstation.link_options import common_options, connect, per_try
@@ -43,13 +43,11 @@ def _report(verb: str, client: VehicleClient, result: int) -> int:
 
 
 def _number(text: str, what: str) -> float:
+    """A finite number of the command line (argtypes.number's check), or a UsageError."""
     try:
-        x = parse_float(text)
-    except ValueError:
-        raise UsageError(f"{what} must be a number, got {text!r}") from None
-    if not math.isfinite(x):
-        raise UsageError(f"{what} must be finite, got {text!r}")
-    return x
+        return number(what)(text)
+    except argparse.ArgumentTypeError as e:
+        raise UsageError(str(e)) from None
 
 
 def _home_amsl(client: VehicleClient, timeout: float) -> float:

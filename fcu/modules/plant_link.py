@@ -8,9 +8,10 @@ written once here:
   missed), DUPLICATE (the same time again: a resend or a duplicated datagram), LATE (older by at
   most LATE_WINDOW_US: a reordered datagram, the newer state is already in use) or RESET (time
   went back further, or the reset counter changed: a restarted plant).
-* the answer cache: in lockstep a duplicate or late frame gets exactly the bytes the newest
-  frame was answered with, even if the vehicle was armed or started since (answering with the
-  new flags would make the plant integrate that frame with the old output, docs/faults.md).
+* the answer cache (``LockstepAnswer``): in lockstep a duplicate or late frame gets exactly
+  the bytes the newest frame was answered with, even if the vehicle was armed or started since
+  (answering with the new flags would make the plant integrate that frame with the old output,
+  docs/faults.md).
 
 ``NativePlantLink`` is this project's own plant protocol over UDP (fcu.mavlink.plant_messages):
 ODOMETRY in, HIL_ACTUATOR_CONTROLS out. ``Px4PlantLink`` (fcu.modules.plant_link_px4) is PX4's
@@ -91,6 +92,35 @@ class FrameClock:
         return Frame.NEW
 
 
+class LockstepAnswer:
+    """The lockstep answer cache of a plant link: the bytes the newest frame was answered with,
+    sent again for a duplicate or late frame (a simulator that resends a frame it had no
+    answer to gets that answer, not a second step)."""
+
+    def __init__(self, send_bytes: Callable[[bytes], object]) -> None:
+        self._send = send_bytes
+        self.last = b""
+
+    def admit(self, kind: Frame, on_reset: Callable[[], None]) -> bool:
+        """True if a frame of this kind is to be stepped (after ``on_reset()`` for a reset);
+        False for a duplicate or late one, which is answered again with the newest answer."""
+        if kind is Frame.DUPLICATE or kind is Frame.LATE:
+            if self.last:
+                self._send(self.last)
+            return False
+        if kind is Frame.RESET:
+            on_reset()
+        return True
+
+    def send(self, data: bytes) -> None:
+        """Answer the newest frame with ``data`` (and keep it for resends)."""
+        self.last = data
+        self._send(data)
+
+    def clear(self) -> None:
+        self.last = b""
+
+
 class PlantLink(Protocol):
     """What the firmware's loop needs of a plant link, whatever its protocol."""
 
@@ -142,7 +172,7 @@ class NativePlantLink:
         self.on_reset = on_reset
         self.seen = -math.inf
         self.newest: tuple[int, Measurement] | None = None
-        self._answer = b""  # lockstep: the datagram the newest frame was answered with
+        self.answer = LockstepAnswer(link.send_bytes)  # lockstep: the newest frame's answer
         self.notices: list[str] = []
 
     @property
@@ -201,14 +231,9 @@ class NativePlantLink:
         kind = self.clock.classify(time_usec, reset_counter)
         if self.lockstep:
             self.seen = now
-            if kind is Frame.DUPLICATE or kind is Frame.LATE:
-                if self._answer:
-                    self.link.send_bytes(self._answer)
+            if not self.answer.admit(kind, self.on_reset):
                 return False
-            if kind is Frame.RESET:
-                self.on_reset()
-            self._answer = wire.encode_actuators(self.link, self.step(time_usec, meas))
-            self.link.send_bytes(self._answer)
+            self.answer.send(wire.encode_actuators(self.link, self.step(time_usec, meas)))
             return True
         if kind is Frame.DUPLICATE or kind is Frame.LATE:
             return False

@@ -46,7 +46,7 @@ from fcu import frames
 from fcu.contracts import ActuatorOutputs, Measurement, Vec3
 from fcu.mavlink.link import Addr, LinkStats
 from fcu.mavlink.tcp_link import TcpClientLink
-from fcu.modules.plant_link import Frame, FrameClock
+from fcu.modules.plant_link import FrameClock, LockstepAnswer
 
 M = mavlink
 GYRO = 0b111000  # HIL_SENSOR fields_updated: xgyro, ygyro, zgyro (PX4's SensorSource::GYRO)
@@ -132,7 +132,7 @@ class Px4PlantLink:
         self.home: Vec3 | None = None  # (lat [deg], lon [deg], alt [m]) of the local origin
         self.truth: GroundTruth | None = None
         self.c = Px4Counters()
-        self._answer = b""  # the frame the newest HIL_SENSOR was answered with
+        self.answer = LockstepAnswer(self.link.send_bytes)  # the newest HIL_SENSOR's answer
         self.notices: list[str] = []  # for the firmware to report (home point, connections)
 
     @property
@@ -156,7 +156,7 @@ class Px4PlantLink:
         self.home = None  # a new simulator: a new home from its first fix, a new clock
         self.truth = None
         self.newest = None
-        self._answer = b""
+        self.answer.clear()
         if self.clock.last is not None:  # it replaces one that ran: the plant was reset
             self.clock.last = None
             self.clock.c.resets += 1
@@ -230,12 +230,8 @@ class Px4PlantLink:
         time_usec = int(msg.time_usec)
         kind = self.clock.classify(time_usec)
         self.seen = now
-        if kind is Frame.DUPLICATE or kind is Frame.LATE:
-            if self._answer:
-                self.link.send_bytes(self._answer)
+        if not self.answer.admit(kind, self.on_reset):
             return False
-        if kind is Frame.RESET:
-            self.on_reset()
         rates = sensor_rates(msg)
         if rates is None and (msg.fields_updated & GYRO) == GYRO:
             self.c.unusable += 1  # a gyro that says it is there but is not finite: held
@@ -248,8 +244,7 @@ class Px4PlantLink:
         else:
             self.newest = (time_usec, meas)
             out = self.step(time_usec, meas)
-        self._answer = self._encode(out)
-        self.link.send_bytes(self._answer)
+        self.answer.send(self._encode(out))
         return meas is not None
 
     def _encode(self, out: ActuatorOutputs) -> bytes:
