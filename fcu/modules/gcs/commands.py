@@ -295,10 +295,14 @@ class CommandDispatcher:
                                    "(AUTO.LOITER, AUTO.MISSION, AUTO.TAKEOFF, AUTO.LAND, "
                                    "AUTO.RTL, OFFBOARD)", M.MAV_RESULT_UNSUPPORTED)
         core = self.target.core
-        moving = core.running and not core.navigator.holding  # e.g. a goto under way
-        if mode is core.mode and (core.running or mode is FlightMode.HOLD) \
-                and not (mode is FlightMode.HOLD and moving):
-            return Outcome.ok(f"already in {name}")  # (AUTO.LOITER during a goto stops it)
+        # already there: a flight in that mode; for HOLD also at rest (a goto is AUTO.LOITER
+        # too: HOLD during one stops it)
+        if mode is FlightMode.HOLD:
+            already = not core.running or core.navigator.holding
+        else:
+            already = core.running
+        if mode is core.mode and already:
+            return Outcome.ok(f"already in {name}")
         return self._flying(lambda: core.set_mode(mode), f"mode {name}")
 
     def _set_home(self, cmd: Command, link: Link) -> Outcome:
